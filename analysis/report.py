@@ -3,15 +3,14 @@
 from __future__ import annotations
 
 import base64
-import datetime as _dt
 import html
 import io
-import subprocess
-from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+
+from hoid.provenance import software, utc_now
 
 if TYPE_CHECKING:  # pragma: no cover
     from analysis.subject import SubjectResult
@@ -53,20 +52,12 @@ def _img(png: bytes, alt: str) -> str:
 
 
 def provenance() -> dict[str, str]:
-    """Software version, git revision and time of the report."""
-    try:
-        from importlib.metadata import version
-
-        ver = version("manctl")
-    except Exception:  # not installed
-        ver = "unknown"
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, timeout=5).stdout.strip() or "none"
-    except (OSError, subprocess.SubprocessError):
-        rev = "unknown"
-    return {"version": ver, "git_revision": rev,
-            "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    """Software version, git revision (short) and time of the report
+    (:mod:`hoid.provenance`)."""
+    sw = software()
+    rev = sw["git_revision"]
+    return {"version": sw["version"], "git_revision": rev[:7] if rev else "none",
+            "created_utc": utc_now("seconds")}
 
 
 def fmt(v: Any, digits: int = 3) -> str:

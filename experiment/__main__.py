@@ -218,7 +218,7 @@ def _calibrate(a) -> int:
     from experiment.config import load_config
     from experiment.display import Display
     from experiment.inputs import JoystickInput, prepare_sdl_environment
-    from experiment.manifest import utc_now
+    from hoid.provenance import utc_now
     from experiment.screens import Screens, StopSession, stop_on_sigterm
 
     cfg = load_config(a.config)
@@ -293,7 +293,7 @@ def _replay(a) -> int:
 
 def _recover(a) -> int:
     from experiment import runfile as rf
-    from experiment.manifest import MANIFEST_NAME, Manifest
+    from experiment.manifest_writer import MANIFEST_NAME, Manifest
     from hoid.errors import error_line, exit_status
 
     d = Path(a.dir)
@@ -336,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
     from hoid.errors import cli_main
 
     from experiment.inputs import NoJoystickError
-    from experiment.manifest import SessionExistsError
+    from experiment.manifest_writer import SessionExistsError
 
     a = _parser().parse_args(argv)
     prog = f"python -m experiment {a.cmd}"

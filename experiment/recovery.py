@@ -15,9 +15,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 from hoid.errors import DataError
+from hoid.provenance import utc_now
 
 from experiment import runfile as rf
-from experiment.manifest import Manifest, utc_now
+from experiment.manifest_writer import Manifest
 from experiment.plan import SessionSpec
 from experiment.scheduler import condition_order, steady_after
 

@@ -26,7 +26,6 @@ I/O error) the run stops at once and the outcome names the file.
 from __future__ import annotations
 
 import collections
-import datetime as _dt
 import gc
 import queue
 import threading
@@ -36,6 +35,8 @@ from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
+
+from hoid.provenance import utc_now
 
 from experiment import runfile as rf
 from experiment.inputs import InputDevice
@@ -176,10 +177,6 @@ def forcing_arrays(spec: SessionSpec, cond: ConditionSpec, realisation: int
     return ft, fd, n_prev
 
 
-def _utc() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
-
-
 class _Abort(Exception):
     def __init__(self, status: str, reason: str):
         self.status, self.reason = status, reason
@@ -259,7 +256,7 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
         fs=fs, run_in=spec.run_in, measurement=spec.measurement, duration=spec.duration,
         input=device.meta(),
         display=(display.meta() if render else {"rendered": False}),
-        started_utc=_utc(),
+        started_utc=utc_now(),
     )
     cols = {name: np.zeros(n, dtype=np.int64 if name == "k" else np.float64)
             for name in rf.COLUMN_NAMES}
@@ -330,7 +327,7 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
         var_e, var_u = float(np.var(e_m)), float(np.var(u_m))
         rms = float(np.sqrt(np.mean(e_m ** 2)))
     meta.update(status=status, status_reason=reason, timing=timing, timing_verdict=verdict,
-                ended_utc=_utc(), extra={"var_e": var_e, "var_u": var_u, "rms_e": rms,
+                ended_utc=utc_now(), extra={"var_e": var_e, "var_u": var_u, "rms_e": rms,
                                          "seed": req.seed},
                 frames={"t": [round(t, 6) for t in res.frame_t], "k": list(res.frame_k),
                         "ms": [round(m, 4) for m in res.frame_ms]})

@@ -18,26 +18,23 @@ Exit codes of :meth:`Session.run` (:class:`hoid.exitcodes.ExitCode`): 0 finished
 
 from __future__ import annotations
 
-import platform
-import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 
 from hoid.errors import OutputError, ParameterError
 from hoid.exitcodes import ExitCode
 from hoid.names import check_id, safe_path
+from hoid.provenance import software, utc_now
 
-from experiment import __version__
 from experiment import runfile as rf
 from experiment.calibrate import calibration_for_session
 from experiment.config import LocalConfig
 from experiment.inputs import (InputDevice, JoystickInput, KeyboardInput, MouseInput,
                                VirtualInput, prepare_sdl_environment)
 from experiment.instructions import TITLES, instruction_lines
-from experiment.manifest import Manifest, SessionExistsError, utc_now
+from experiment.manifest_writer import Manifest, SessionExistsError
 from experiment.plan import SessionSpec
 from experiment.recovery import finish_condition, new_manifest, resume_manifest
 from experiment.runloop import RunRequest, execute_run
@@ -98,27 +95,13 @@ class SessionOptions:
 
 
 def software_info() -> dict[str, Any]:
-    """Versions and git revision for run metadata."""
-    import pyarrow
-
-    info: dict[str, Any] = {"package": "manctl", "version": __version__,
-                            "python": platform.python_version(), "numpy": np.__version__,
-                            "pyarrow": pyarrow.__version__, "git_revision": None}
+    """Versions and git revision for run metadata: :func:`hoid.provenance.software` with
+    the display stack's versions (``pygame``, ``sdl``)."""
     try:
         import pygame
-
-        info["pygame"] = pygame.version.ver
-        info["sdl"] = ".".join(map(str, pygame.get_sdl_version()))
     except ImportError:  # pragma: no cover
-        info["pygame"] = info["sdl"] = None
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent,
-                             capture_output=True, text=True, timeout=5)
-        if out.returncode == 0:
-            info["git_revision"] = out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return info
+        return software(pygame=None, sdl=None)
+    return software(pygame=pygame.version.ver, sdl=".".join(map(str, pygame.get_sdl_version())))
 
 
 class Session:

@@ -101,7 +101,7 @@ _MANIFEST = json.loads((V1 / "S01" / "session.json").read_text())
 @given(data=mutated(_MANIFEST), garbage=st.one_of(st.none(), st.binary(max_size=40)))
 def test_manifest_reader_raises_only_suite_errors(data, garbage):
     from analysis.loading import select_runs
-    from experiment.manifest import Manifest
+    from experiment.manifest_writer import Manifest
 
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d) / "S01"

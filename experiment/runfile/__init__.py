@@ -9,7 +9,7 @@ Modules: :mod:`~experiment.runfile.format` (columns, metadata keys, validation, 
 checksum, file names), :mod:`~experiment.runfile.writer` (crash-safe, never-overwriting
 writes; re-filing), :mod:`~experiment.runfile.reader` (the one reader),
 :mod:`~experiment.runfile.journal` (crash journal of a run in progress),
-:mod:`~experiment.runfile.manifest` (strict reader of the session manifest's structure) and
+:mod:`~experiment.runfile.manifest_reader` (strict reader of the session manifest's structure) and
 :mod:`~experiment.runfile.recovery` (journals back to run files, temporary files removed).
 
 Crash safety: :class:`Journal` appends batches of ~1 s to an Arrow IPC stream
@@ -26,7 +26,7 @@ from .format import (COLUMN_NAMES, COLUMNS, FORMAT_NAME, FORMAT_VERSION, JOURNAL
                      run_filename, run_path_of_journal, run_schema, timing_stats,
                      validate_meta)
 from .journal import Journal, read_journal
-from .manifest import MANIFEST_NAME, ManifestError, read_manifest, validate_manifest
+from .manifest_reader import MANIFEST_NAME, ManifestError, read_manifest, validate_manifest
 from .reader import Run, file_sha256, find_runs, read_meta, read_run
 from .recovery import (Recovered, clean_temp_files, find_journals, find_temp_files,
                        recover_all, recover_journal)

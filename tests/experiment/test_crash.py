@@ -116,7 +116,7 @@ def test_resume_refuses_other_timing(tmp_path, smoke_spec):
 
 
 def test_crash_between_run_file_and_manifest_update(tmp_path, smoke_spec, monkeypatch):
-    from experiment.manifest import Manifest
+    from experiment.manifest_writer import Manifest
 
     from experiment.plan import SteadyRule
 

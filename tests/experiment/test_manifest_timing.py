@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiment.manifest import Manifest, SessionExistsError
+from experiment.manifest_writer import Manifest, SessionExistsError
 from experiment.runfile import timing_stats
 from experiment.timing import StepClock
 
@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 _WRITER = """
 import sys
 from pathlib import Path
-from experiment.manifest import Manifest
+from experiment.manifest_writer import Manifest
 m = Manifest.create(Path(sys.argv[1]), subject="S01", session="s", protocol={{}},
                     plan={{"order": ["a", "b"]}}, input_kind="virtual")
 print("ready", flush=True)

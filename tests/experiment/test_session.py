@@ -8,7 +8,7 @@ import pytest
 from hoid.exitcodes import ExitCode
 
 from experiment import runfile as rf
-from experiment.manifest import SessionExistsError
+from experiment.manifest_writer import SessionExistsError
 from experiment.replay import replay_run
 from experiment.session import Session, SessionOptions
 

@@ -3,7 +3,7 @@
 The one reader of the manifest's structure, used by the session (``--resume``,
 ``recover``) and by analysis (which runs are a condition's measurement runs).  It
 checks what these readers rely on and names the key and what is allowed; it does not
-write (see :mod:`experiment.manifest`).
+write (see :mod:`experiment.manifest_writer`).
 """
 
 from __future__ import annotations

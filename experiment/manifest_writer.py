@@ -1,33 +1,29 @@
-"""The session manifest: ``DATA_DIR/<subject>/session.json``.
+"""Writing the session manifest: ``DATA_DIR/<subject>/session.json``.
 
 One JSON object that records the plan (protocol, condition order and where it came from,
 the training rule, breaks) and every run's outcome.  It is rewritten atomically after
 every change (temporary file, fsync, ``os.replace``, fsync of the folder), so a crash
 leaves either the old or the new version, never a torn one.  ``session --resume`` reads
-it and continues where the session stopped.
+it and continues where the session stopped.  Its structure is read and checked by
+:mod:`experiment.runfile.manifest_reader`.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import json
 from pathlib import Path
 from typing import Any, Mapping
 
 from hoid.errors import DataError
 from hoid.names import safe_path
+from hoid.provenance import utc_now
 
-from experiment.runfile import atomic_write_bytes, read_manifest
+from experiment.runfile import MANIFEST_NAME, atomic_write_bytes, read_manifest
 
-__all__ = ["MANIFEST_NAME", "Manifest", "SessionExistsError", "utc_now"]
+__all__ = ["MANIFEST_NAME", "Manifest", "SessionExistsError"]
 
-MANIFEST_NAME = "session.json"
 FORMAT = "manctl-session"
 VERSION = 1
-
-
-def utc_now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
 
 
 class SessionExistsError(DataError):
