@@ -157,22 +157,22 @@ class ConditionSpec:
 
 @dataclass(frozen=True)
 class SteadyRule(TrainingRule):
-    """When training has reached steady performance (Paper II Sec. IV-C2, App. 6.2).
+    """The protocol's training rule with the session's gates and the decision screen's
+    numbers (Paper II Sec. IV-C2, App. 6.2).
 
     The thesis says only that runs were made "until steady performance (in terms of
     error- and control output variance) was reached for 5 consecutive runs" and "at
     least 6 runs".  The protocol's ``[session.training]`` table,
-    :class:`hoid.protocol.TrainingRule`, makes that concrete, and this rule *is* that
-    rule (a subclass, so the coefficient of variation is computed in one place): over
-    the last ``window`` complete non-familiarisation runs of a condition, for both
-    var(e) and var(u) of each run's measurement part, the coefficient of variation
-    (sample standard deviation / mean) is at most ``tolerance`` (default 0.15), and at
-    least ``min_runs`` such runs were made.  Two additions for the session:
+    :class:`hoid.protocol.TrainingRule`, makes that concrete and decides what "steady"
+    is (:meth:`~hoid.protocol.TrainingRule.is_steady`, inherited unchanged: over the last
+    ``window`` runs, the coefficient of variation of var(e) and of var(u) is at most
+    ``tolerance``).  This subclass adds only:
 
-    * :meth:`measures` gives the numbers the researcher's decision screen shows;
-    * optionally (``trend_tol`` not None; no protocol key, off by default) the relative
-      trend ``|b|·(window − 1)/mean`` is at most ``trend_tol``, where ``b`` is the
-      least-squares slope per run -- it catches a window that is still improving.
+    * :meth:`reached`, the session's gates: at least ``min_runs`` runs, and optionally
+      (``trend_tol`` not None; no protocol key, off by default) a relative trend
+      ``|b|·(window − 1)/mean`` of at most ``trend_tol``, where ``b`` is the
+      least-squares slope per run -- it catches a window that is still improving;
+    * :meth:`measures`, the numbers the researcher's decision screen shows.
 
     The last ``measurement_runs`` of the window are the measurement runs.  After
     ``max_runs`` complete runs without steadiness the researcher decides (accept the
@@ -182,8 +182,6 @@ class SteadyRule(TrainingRule):
     trend_tol: float | None = None
 
     def __post_init__(self) -> None:
-        if self.window < 2:
-            raise ParameterError(f"steady rule window={self.window} must be >= 2")
         super().__post_init__()
         if self.trend_tol is not None and not self.trend_tol > 0:
             raise ParameterError(f"steady rule trend_tol={self.trend_tol!r} must be > 0 or None")
@@ -194,22 +192,29 @@ class SteadyRule(TrainingRule):
         return cls(window=tr.window, tolerance=tr.tolerance, min_runs=tr.min_runs,
                    max_runs=tr.max_runs)
 
-    def measures(self, values: Sequence[float]) -> tuple[float, float]:
-        """(coefficient of variation, relative trend) of the last ``window`` values."""
+    def trend(self, values: Sequence[float]) -> float:
+        """Relative trend ``|b|·(n − 1)/mean`` of the last ``window`` values (``b``: the
+        least-squares slope per run, ``n`` values); inf for fewer than two values or a
+        mean that is not > 0."""
         w = np.asarray(values[-self.window:], dtype=float)
         mean = w.mean() if w.size else math.nan
         if not mean > 0 or w.size < 2:
-            return math.inf, math.inf
+            return math.inf
         i = np.arange(w.size) - (w.size - 1) / 2
         slope = float(i @ (w - mean) / (i @ i))
-        return float(w.std(ddof=1) / mean), abs(slope) * (w.size - 1) / mean
+        return float(abs(slope) * (w.size - 1) / mean)
 
-    def is_steady(self, var_e: Sequence[float], var_u: Sequence[float]) -> bool:
-        """True when at least ``min_runs`` runs exist and the last ``window`` are steady."""
-        if len(var_e) < self.min_runs or not super().is_steady(var_e, var_u):
+    def measures(self, values: Sequence[float]) -> tuple[float, float]:
+        """(coefficient of variation, relative trend) of the last ``window`` values."""
+        return self.cv(values), self.trend(values)
+
+    def reached(self, var_e: Sequence[float], var_u: Sequence[float]) -> bool:
+        """Whether training of a condition ends as steady after these runs: at least
+        ``min_runs`` runs, the protocol's :meth:`is_steady`, and the trend gate."""
+        if len(var_e) < self.min_runs or not self.is_steady(var_e, var_u):
             return False
         if self.trend_tol is not None:
-            return all(self.measures(v)[1] <= self.trend_tol for v in (var_e, var_u))
+            return all(self.trend(v) <= self.trend_tol for v in (var_e, var_u))
         return True
 
     def to_dict(self) -> dict[str, Any]:

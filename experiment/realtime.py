@@ -43,8 +43,9 @@ import numpy as np
 
 from experiment import realtime_control as rc
 from experiment import runfile as rf
+from experiment.journal_writer import JournalWriter
 
-__all__ = ["LoopResult", "ControlLoopError", "ControlWorker", "run_controlled", "abandon", "LOOPS"]
+__all__ = ["LoopResult", "ControlLoopError", "ControlWorker", "run_controlled", "LOOPS"]
 
 LOOPS = ("process", "thread", "single-thread")
 _LEAD_S = 0.25  # from "go" to the first step: creating and fsyncing the journal
@@ -68,64 +69,6 @@ class LoopResult:
     frame_k: list[int] = field(default_factory=list)
     frame_ms: list[float] = field(default_factory=list)
     io_error: dict[str, str] | None = None
-
-
-class JournalDrain:
-    """Thread of the window process that journals what the control loop finished.
-
-    Every 0.1 s it writes each complete block of ``batch`` rows below ``K_DONE − 1`` (a
-    row is read one step after it was published) and fsyncs it.  The first failed write
-    sets ``STOP`` so the control loop ends the run at once; :attr:`error` keeps it.
-    """
-
-    def __init__(self, journal: rf.Journal, state: np.ndarray, fixed: Mapping[str, np.ndarray],
-                 ctrl: np.ndarray, batch: int):
-        self.journal, self.state, self.fixed, self.ctrl = journal, state, fixed, ctrl
-        self.batch = batch
-        self.flushed = 0
-        self.error: OSError | rf.JournalWriteError | None = None
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._work, name="run-journal", daemon=True)
-        self._t.start()
-
-    def _rows(self, a: int, b: int) -> dict[str, np.ndarray]:
-        cols = {c: v[a:b] for c, v in self.fixed.items()}
-        cols.update({c: self.ctrl[i, a:b] for i, c in enumerate(rc.CONTROL_COLUMNS)})
-        return cols
-
-    def _write(self, upto: int, whole_blocks: bool) -> None:
-        while self.error is None and upto - self.flushed >= (self.batch if whole_blocks else 1):
-            b = min(upto, self.flushed + self.batch)
-            try:
-                self.journal.append_block(self._rows(self.flushed, b))
-            except (OSError, rf.JournalWriteError) as exc:
-                self.error = exc
-                self.state[rc.STOP] = rc.STOP_IO
-                return
-            self.flushed = b
-
-    def _work(self) -> None:
-        while not self._stop.wait(0.1):
-            self._write(int(self.state[rc.K_DONE]) - 1, True)
-
-    def finish(self, n_done: int) -> None:
-        """After the control loop ended: journal the rest and close (not delete)."""
-        self._stop.set()
-        self._t.join()
-        self._write(n_done, False)
-        if self.error is None:
-            try:
-                self.journal.close()
-            except (OSError, rf.JournalWriteError) as exc:
-                self.error = exc
-        if self.error is not None:
-            abandon(self.journal)
-
-
-def abandon(journal: rf.Journal) -> None:
-    """Release a journal whose writes failed without writing more: what reached the disk
-    stays as it is, for ``recover`` (a torn last block is dropped when it is read)."""
-    journal.abandon()
 
 
 _FORWARD: set[int] = set()
@@ -252,7 +195,7 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
 
     render = display is not None
     res = LoopResult("aborted", None, 0, 0.0, "normal")
-    drain: JournalDrain | None = None
+    drain: JournalWriter | None = None
     clock = time.perf_counter
     try:
         if render:  # the first picture stays up while the control process starts
@@ -278,7 +221,7 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
         res.t0_unix = time.time() + _LEAD_S
         state[rc.T0], state[rc.T0_UNIX] = t0, res.t0_unix
         journal = make_journal(res.t0_unix)
-        drain = JournalDrain(journal, state, fixed, ctrl, batch)
+        drain = JournalWriter(journal, state, fixed, ctrl, batch)
         state[rc.GO] = 1.0
         frame_dt = 1.0 / display.refresh_hz if render else 0.01
         next_frame = 0.0
@@ -331,8 +274,7 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
     res.n_done = int(state[rc.K_DONE])
     if drain is not None:
         drain.finish(res.n_done)
-        if drain.error is not None:
-            res.io_error = {"path": str(drain.journal.path), "error": str(drain.error)}
+        res.io_error = drain.io_error()
     for i, c in enumerate(rc.CONTROL_COLUMNS):
         ctrl_out[c][:res.n_done] = ctrl[i, :res.n_done]
     if "error" in outcome:

@@ -1,17 +1,13 @@
 """The 100 Hz control loop of a real-time run, as it runs in its own process (or thread).
 
-Per step k (the same arithmetic as the single-thread loop, so replays stay bit-exact):
-wait for slot k on the absolute schedule; take the input events forwarded from the
-window (keys, mouse, window close) and, in a control process, the process's own SDL
-events (joystick hot-plug); the operator sees ``x_k⁻`` and the preview
-``f_t[k … k + τ_p·fs]`` and sets ``u_k``; the plant is stepped with ``v_k = u_k + f_d_k``;
-the row goes into shared memory (the hand-off to the journal writer, which is not in
-this loop) and ``K_DONE`` is advanced.
+Per step k: wait for slot k on the absolute schedule; take the input events forwarded
+from the window (keys, mouse, window close) and, in a control process, the process's own
+SDL events (joystick hot-plug); run the control step
+(:class:`experiment.control_step.ControlStep`, the same one the single-thread loop runs,
+so replays stay bit-exact), which puts the row into shared memory (the hand-off to the
+journal writer, which is not in this loop) and advances ``K_DONE``.
 
-Shared state (a float64 array shared with the window process, indices below): the
-window process sets ``T0``/``T0_UNIX`` and ``GO``; this loop publishes ``READY``,
-``K_DONE``, ``CONFIRM`` (Esc confirmation shown) and ``DONE``, and obeys ``STOP``
-(1: the journal could not be written; 2: the window process failed).
+The shared state's layout and what each side sets are in :mod:`experiment.control_step`.
 """
 
 from __future__ import annotations
@@ -27,17 +23,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from experiment.plant import PlantStepper
+from experiment.control_step import (CONFIRM, CONTROL_COLUMNS, DONE, GO, K_DONE, N_STATE,
+                                     READY, STOP, STOP_IO, STOP_WINDOW, T0, T0_UNIX,
+                                     ControlStep, StopRun)
 from experiment.timing import StepClock, realtime_priority
 
-__all__ = ["ControlPlan", "control_loop", "child_main", "CONTROL_COLUMNS", "STOP_IO",
-           "STOP_WINDOW"]
+# the shared state's names are re-exported: the window side reads them from here
+__all__ = ["ControlPlan", "control_loop", "child_main", "CONTROL_COLUMNS", "N_STATE", "READY",
+           "GO", "T0", "T0_UNIX", "K_DONE", "CONFIRM", "DONE", "STOP", "STOP_IO", "STOP_WINDOW"]
 
-READY, GO, T0, T0_UNIX, K_DONE, CONFIRM, DONE, STOP = range(8)
-N_STATE = 8
-STOP_IO, STOP_WINDOW = 1.0, 2.0
-#: columns written by the control loop, in the order of the shared block's rows
-CONTROL_COLUMNS = ("u", "x", "e", "raw", "t_wall", "lateness")
 _GO_TIMEOUT_S = 120.0
 
 
@@ -62,11 +56,6 @@ class ControlPlan:
     on_step: Callable[[int], None] | None = None
 
 
-class _Stop(Exception):
-    def __init__(self, status: str, reason: str):
-        self.status, self.reason = status, reason
-
-
 def control_loop(plan: ControlPlan, state: np.ndarray, cols: np.ndarray, *,
                  forwarded: Callable[[], list], pump: Callable[[], list] | None = None,
                  sync: Callable[[], None] | None = None,
@@ -79,20 +68,11 @@ def control_loop(plan: ControlPlan, state: np.ndarray, cols: np.ndarray, *,
     joysticks, ``parent_gone()`` tells whether the window process died (then the loop
     ends at once and writes nothing more).
     """
-    import pygame as pg  # event types only; SDL is initialised by the caller
-
-    fs, n, n_prev = plan.fs, plan.n, plan.n_prev
-    ft, fd = plan.ft, plan.fd
-    device = plan.device
-    plant = PlantStepper(plan.plant, fs)
-    clock = StepClock(fs, spin_s=plan.spin_s)
-    c_u, c_x, c_e, c_raw, c_w, c_l = cols
-    peek, step, read, handle = plant.peek, plant.step, device.read, device.handle_event
+    n = plan.n
+    step = ControlStep(plan.plant, plan.fs, plan.device, plan.ft, plan.fd, plan.n_prev, cols,
+                       state)
+    clock = StepClock(plan.fs, spin_s=plan.spin_s)
     on_step = plan.on_step
-    yes_keys = {pg.K_y, pg.K_RETURN, pg.K_KP_ENTER}
-    no_keys = {pg.K_n, pg.K_ESCAPE}
-    keydown, quit_type, k_esc = pg.KEYDOWN, pg.QUIT, pg.K_ESCAPE
-    confirming = False
     status, reason = "complete", None
     state[READY] = 1.0
     t_end = time.monotonic() + _GO_TIMEOUT_S
@@ -105,49 +85,25 @@ def control_loop(plan: ControlPlan, state: np.ndarray, cols: np.ndarray, *,
     gc.disable()  # no collector pauses inside the control loop
     prio = realtime_priority(plan.priority == "fifo")
     granted = prio.__enter__()
-    k = 0
     try:
-        if not getattr(device, "connected", True):
-            raise _Stop("invalid", "input device not available in the control loop at the start "
-                                   "of the run")
+        if not getattr(plan.device, "connected", True):
+            raise StopRun("invalid", "input device not available in the control loop at the "
+                                     "start of the run")
         for k in range(n):
             t_wall, late = clock.wait(k)
-            if state[STOP] != 0.0:
-                raise _Stop("aborted", "stopped by the window process")
+            step.check_stop()
             if parent_gone is not None and parent_gone():
-                raise _Stop("orphaned", "the window process ended")
+                raise StopRun("orphaned", "the window process ended")
             if sync is not None:
                 sync()
             events = forwarded()
             if pump is not None:
                 events += pump()
-            for ev in events:
-                if handle(ev) == "lost":
-                    raise _Stop("invalid", "input device removed during the run")
-                if ev.type == keydown:
-                    if confirming:
-                        if ev.key in yes_keys:
-                            raise _Stop("aborted", "ended with Esc by the researcher")
-                        if ev.key in no_keys:
-                            confirming = False
-                            state[CONFIRM] = 0.0
-                    elif ev.key == k_esc:
-                        confirming = True
-                        state[CONFIRM] = 1.0
-                elif ev.type == quit_type:
-                    raise _Stop("aborted", "window closed")
-            u, raw = read(ft[k:k + n_prev + 1], peek())
-            x = step(u + fd[k])
-            c_u[k] = u
-            c_x[k] = x
-            c_e[k] = ft[k] - x
-            c_raw[k] = raw
-            c_w[k] = t_wall
-            c_l[k] = late
-            state[K_DONE] = k + 1
+            step.events(events)
+            step(k, t_wall, late)
             if on_step is not None:
                 on_step(k)
-    except _Stop as st:
+    except StopRun as st:
         status, reason = st.status, st.reason
     finally:
         prio.__exit__(None, None, None)

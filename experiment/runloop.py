@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import collections
 import gc
-import queue
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,64 +39,13 @@ from hoid.provenance import utc_now
 from experiment import runfile as rf
 from experiment.inputs import InputDevice
 from experiment.plan import ConditionSpec, SessionSpec
-from experiment.plant import PlantStepper
-from experiment.realtime import (LOOPS, ControlWorker, LoopResult, abandon, overlay,
-                                 run_controlled)
-from experiment.realtime_control import CONTROL_COLUMNS, ControlPlan
+from experiment.control_step import CONTROL_COLUMNS, N_STATE, ControlStep, StopRun
+from experiment.journal_writer import JournalWriter
+from experiment.realtime import LOOPS, ControlWorker, LoopResult, overlay, run_controlled
+from experiment.realtime_control import ControlPlan
 from experiment.timing import (StepClock, frame_stats, realtime_priority, timing_verdict)
 
-__all__ = ["RunRequest", "RunOutcome", "execute_run", "forcing_arrays", "BackgroundJournal"]
-
-
-class BackgroundJournal:
-    """A :class:`~experiment.runfile.Journal` written by a thread.
-
-    The control loop hands over copies of each ~1 s block; the thread writes and fsyncs
-    them, so a slow disk never delays a control step (``os.fsync`` releases the GIL).
-    Errors in the thread are raised again by :meth:`close`.
-    """
-
-    def __init__(self, journal: rf.Journal):
-        self.journal = journal
-        self.path = journal.path
-        self._q: queue.Queue = queue.Queue()
-        self._error: BaseException | None = None
-        self._t = threading.Thread(target=self._work, name="run-journal", daemon=True)
-        self._t.start()
-
-    def _work(self) -> None:
-        while True:
-            item = self._q.get()
-            if item is None:
-                return
-            if self._error is None:
-                try:
-                    self.journal.append_block(item)
-                except BaseException as exc:  # reported by close()
-                    self._error = exc
-
-    @property
-    def error(self) -> BaseException | None:
-        """The first failed write, if any (the run stops when it sees one)."""
-        return self._error
-
-    def append_block(self, cols: dict[str, np.ndarray]) -> None:
-        self._q.put({c: np.array(a) for c, a in cols.items()})
-
-    def close(self) -> None:
-        self._q.put(None)
-        self._t.join()
-        if self._error is None:
-            try:
-                self.journal.close()
-            except (OSError, rf.JournalWriteError) as exc:
-                self._error = exc
-        if self._error is not None:
-            abandon(self.journal)
-            raise self._error
-
-    def discard(self) -> None:
-        self.journal.discard()
+__all__ = ["RunRequest", "RunOutcome", "execute_run", "forcing_arrays"]
 
 
 def _warm_up_arrow() -> None:
@@ -175,11 +122,6 @@ def forcing_arrays(spec: SessionSpec, cond: ConditionSpec, realisation: int
     else:
         fd = np.zeros(n)
     return ft, fd, n_prev
-
-
-class _Abort(Exception):
-    def __init__(self, status: str, reason: str):
-        self.status, self.reason = status, reason
 
 
 class _JournalFailed(Exception):
@@ -353,37 +295,19 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
     """Steps and frames on one thread (fast mode; the single-thread baseline)."""
     fs = spec.fs
     n = len(cols["k"])
-    plant = PlantStepper(cond.plant, fs)
+    state = np.zeros(N_STATE)
+    ctrl = [cols[c] for c in CONTROL_COLUMNS]
+    step = ControlStep(cond.plant, fs, device, ft, fd, n_prev, ctrl, state)
     clock = StepClock(fs, spin_s=spin_s, realtime=realtime)
-    pg = None
-    if display is not None or realtime:
-        import pygame as pg  # noqa: N813
-    k_esc = pg.K_ESCAPE if pg else None
-    yes_keys = {pg.K_y, pg.K_RETURN, pg.K_KP_ENTER} if pg else set()
-    no_keys = {pg.K_n, pg.K_ESCAPE} if pg else set()
-    quit_type = pg.QUIT if pg else None
-    keydown = pg.KEYDOWN if pg else None
-    c_u, c_x, c_e, c_raw, c_w, c_l = (cols[c] for c in CONTROL_COLUMNS)
     # t0 is set before the journal is created so that the journal records it; the 0.25 s
     # lead covers creating and fsyncing the journal (real time only)
     clock.start(delay=0.25 if realtime else 0.0)
-    journal = BackgroundJournal(make_journal(clock.t0_unix))
+    writer = JournalWriter(make_journal(clock.t0_unix), state,
+                           {c: cols[c] for c in ("k", "t", "f_t", "f_d")}, ctrl, batch)
     res = LoopResult("complete", None, 0, clock.t0_unix, "normal")
-    render = display is not None
-    frame_dt = 1.0 / display.refresh_hz if render else np.inf
-    next_frame = 0.0
-    # expected drawing time: 1.2 x the longest of the last 30 frames, but at most 0.7 T_s so
-    # that one outlier (a preempted frame) cannot stop the drawing for good
-    recent = collections.deque([0.002], maxlen=30)
-    draw_cost = 0.0024
-    draw_cap = 0.7 / fs
-    confirming = False
-    renderer = display.renderer if render else None
-    surface = display.surface if render else None
-    flushed = 0
+    frames = _InlineFrames(display, cond, ft, n_prev, fs, clock, spin_s, res, on_frame,
+                           step) if display is not None else None
     k = 0
-    peek, step, read = plant.peek, plant.step, device.read
-    handle = device.handle_event
     poll_every = 1 if realtime else 50
     gc_was_enabled = gc.isenabled()
     gc.disable()  # no collector pauses inside the control loop
@@ -392,74 +316,67 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
     try:
         for k in range(n):
             t_wall, late = clock.wait(k)
-            if journal.error is not None:
-                raise _JournalFailed()
+            step.check_stop()
             if k % poll_every == 0:
-                for ev in poll_events():
-                    if handle(ev) == "lost":
-                        raise _Abort("invalid", "input device removed during the run")
-                    if ev.type == keydown:
-                        if confirming:
-                            if ev.key in yes_keys:
-                                raise _Abort("aborted", "ended with Esc by the researcher")
-                            if ev.key in no_keys:
-                                confirming = False
-                        elif ev.key == k_esc:
-                            confirming = True
-                    elif ev.type == quit_type:
-                        raise _Abort("aborted", "window closed")
-            u, raw = read(ft[k:k + n_prev + 1], peek())
-            x = step(u + fd[k])
-            c_u[k] = u
-            c_x[k] = x
-            c_e[k] = ft[k] - x
-            c_raw[k] = raw
-            c_w[k] = t_wall
-            c_l[k] = late
-            if k + 1 - flushed >= batch:
-                journal.append_block({c: a[flushed:k + 1] for c, a in cols.items()})
-                flushed = k + 1
+                step.events(poll_events())
+            x = step(k, t_wall, late)
             if on_step is not None:
                 on_step(k)
-            if render and t_wall >= next_frame and clock.remaining(k + 1) > draw_cost + spin_s:
-                t_a = time.perf_counter()
-                renderer.draw_tracking(surface, cond.display, ft[k:k + n_prev + 1], fs, x)
-                if confirming:
-                    overlay(renderer, surface, "End this run?  Y = yes, N = continue")
-                display.flip()
-                cost = time.perf_counter() - t_a
-                res.frame_t.append(t_a - clock.t0)
-                res.frame_k.append(k)
-                res.frame_ms.append(cost * 1e3)
-                recent.append(cost)
-                draw_cost = min(1.2 * max(recent), draw_cap)
-                if on_frame is not None:
-                    on_frame(len(res.frame_t) - 1)
-                next_frame += frame_dt
-                if next_frame < t_wall:
-                    next_frame = t_wall + frame_dt
+            if frames is not None:
+                frames.maybe_draw(k, t_wall, x)
         k = n
-    except _Abort as ab:
-        res.status, res.reason = ab.status, ab.reason
-    except _JournalFailed:
-        res.status = "aborted"
+    except StopRun as st:
+        res.status, res.reason = st.status, st.reason
     except BaseException:
         # an unexpected error or Ctrl-C: keep every recorded row in the journal, which
         # `recover` / `--resume` turn into a partial run
-        journal.append_block({c: a[flushed:k] for c, a in cols.items()})
-        try:
-            journal.close()
-        except (OSError, rf.JournalWriteError):
-            pass
+        writer.finish(k)
         raise
     finally:
         prio.__exit__(None, None, None)
         if gc_was_enabled:
             gc.enable()
     res.n_done = k if res.status != "complete" else n
-    journal.append_block({c: a[flushed:res.n_done] for c, a in cols.items()})
-    try:
-        journal.close()
-    except (OSError, rf.JournalWriteError) as exc:
-        res.io_error = {"path": str(journal.path), "error": str(exc)}
+    writer.finish(res.n_done)
+    res.io_error = writer.io_error()
     return res
+
+
+class _InlineFrames:
+    """Frames of the single-thread loop: one is drawn in the gap after a step when the
+    expected drawing time fits before the next slot."""
+
+    def __init__(self, display, cond, ft, n_prev, fs, clock, spin_s, res: LoopResult,
+                 on_frame, step: ControlStep):
+        self.display, self.mode, self.ft, self.n_prev, self.fs = (display, cond.display, ft,
+                                                                  n_prev, fs)
+        self.clock, self.spin_s, self.res, self.on_frame, self.step = (clock, spin_s, res,
+                                                                       on_frame, step)
+        self.frame_dt = 1.0 / display.refresh_hz
+        self.next_frame = 0.0
+        # expected drawing time: 1.2 x the longest of the last 30 frames, but at most
+        # 0.7 T_s so that one outlier (a preempted frame) cannot stop the drawing for good
+        self.recent = collections.deque([0.002], maxlen=30)
+        self.draw_cost = 0.0024
+        self.draw_cap = 0.7 / fs
+
+    def maybe_draw(self, k: int, t_wall: float, x: float) -> None:
+        if t_wall < self.next_frame or self.clock.remaining(k + 1) <= self.draw_cost + self.spin_s:
+            return
+        d, res = self.display, self.res
+        t_a = time.perf_counter()
+        d.renderer.draw_tracking(d.surface, self.mode, self.ft[k:k + self.n_prev + 1], self.fs, x)
+        if self.step.confirming:
+            overlay(d.renderer, d.surface, "End this run?  Y = yes, N = continue")
+        d.flip()
+        cost = time.perf_counter() - t_a
+        res.frame_t.append(t_a - self.clock.t0)
+        res.frame_k.append(k)
+        res.frame_ms.append(cost * 1e3)
+        self.recent.append(cost)
+        self.draw_cost = min(1.2 * max(self.recent), self.draw_cap)
+        if self.on_frame is not None:
+            self.on_frame(len(res.frame_t) - 1)
+        self.next_frame += self.frame_dt
+        if self.next_frame < t_wall:
+            self.next_frame = t_wall + self.frame_dt

@@ -150,7 +150,7 @@ def steady_after(spec: SessionSpec, runs: Sequence[Mapping[str, Any]], condition
     """Run indices of the measurement runs if ``condition`` is now steady, else None."""
     done = [r for r in condition_runs(runs, condition)
             if r["phase"] != "familiarisation" and r["status"] == "complete"]
-    if spec.rule.is_steady([r["var_e"] for r in done], [r["var_u"] for r in done]):
+    if spec.rule.reached([r["var_e"] for r in done], [r["var_u"] for r in done]):
         return [int(r["run_index"]) for r in done[-spec.measurement_runs:]]
     return None
 

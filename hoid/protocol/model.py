@@ -148,22 +148,31 @@ class TrainingRule:
                 and math.isfinite(self.tolerance) and self.tolerance > 0):
             raise ParameterError(f"training tolerance={self.tolerance!r} must be a number > 0 "
                                  "(coefficient of variation)")
+        if self.window < 2:
+            raise ParameterError(f"training window={self.window} must be >= 2 (a coefficient of "
+                                 "variation needs two runs)")
         if not self.window <= self.min_runs <= self.max_runs:
             raise ParameterError(f"training needs window <= min_runs <= max_runs, got window={self.window}, "
                                  f"min_runs={self.min_runs}, max_runs={self.max_runs}")
+
+    def cv(self, values: Sequence[float]) -> float:
+        """Coefficient of variation (sample standard deviation / mean) of the last
+        ``window`` values; inf when fewer than two are given or their mean is not > 0."""
+        w = np.asarray(values[-self.window:], dtype=float)
+        if w.size < 2:
+            return math.inf
+        m = float(np.mean(w))
+        if not m > 0:
+            return math.inf
+        return float(np.std(w, ddof=1)) / m
 
     def is_steady(self, var_e: Sequence[float], var_u: Sequence[float]) -> bool:
         """Whether the last ``window`` runs (histories of var(e), var(u), inch²) are steady."""
         if len(var_e) != len(var_u):
             raise ParameterError(f"var_e and var_u histories differ in length ({len(var_e)} vs {len(var_u)})")
-        if len(var_e) < max(self.window, 2):
+        if len(var_e) < self.window:
             return False
-        for hist in (var_e, var_u):
-            w = np.asarray(hist[-self.window:], dtype=float)
-            m = float(np.mean(w))
-            if not m > 0 or float(np.std(w, ddof=1)) / m > self.tolerance:
-                return False
-        return True
+        return all(not self.cv(h) > self.tolerance for h in (var_e, var_u))
 
     def finished(self, var_e: Sequence[float], var_u: Sequence[float]) -> bool:
         """Whether a condition is done after ``len(var_e)`` runs (steady or ``max_runs``)."""

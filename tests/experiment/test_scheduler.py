@@ -39,17 +39,22 @@ def test_williams_orders_for_subjects_are_balanced(smoke_spec, n):
 
 def test_steady_rule_known_answers():
     rule = SteadyRule(window=5, tolerance=0.15, min_runs=6, max_runs=20)
-    flat = [1.0, 1.1, 0.9, 1.0, 1.05, 0.95]  # CV of the last 5 = 0.0791 (by hand)
-    assert rule.measures(flat)[0] == pytest.approx(np.std(flat[-5:], ddof=1) / np.mean(flat[-5:]))
-    assert rule.is_steady(flat, flat)
-    assert not rule.is_steady(flat[:5], flat[:5])  # fewer than min_runs = 6 runs
+    flat = [1.0, 1.1, 0.9, 1.0, 1.05, 0.95]
+    # last 5 = [1.1, 0.9, 1.0, 1.05, 0.95]: mean 1.0, squared deviations sum 0.025,
+    # s = sqrt(0.025 / 4) = 0.0790569 (by hand); least-squares slope over runs -2..2:
+    # sum(i * dev) / sum(i²) = -0.15 / 10 = -0.015 per run, so the trend is 0.015 * 4 = 0.06
+    cv, trend = rule.measures(flat)
+    assert cv == pytest.approx(0.0790569415, rel=1e-9)
+    assert trend == pytest.approx(0.06, rel=1e-9)
+    assert rule.reached(flat, flat)
+    assert rule.is_steady(flat[:5], flat[:5]) and not rule.reached(flat[:5], flat[:5])  # min_runs
     noisy_u = flat[:-1] + [1.6]  # last-5 CV = 0.2446 > 0.15
-    assert not rule.is_steady(flat, noisy_u)
+    assert not rule.reached(flat, noisy_u)
     # learning: a steady 4 % decrease per run has a CV of ~0.063 but a trend of 0.16
     learning = [1.2 * 0.96 ** i for i in range(6)]
-    assert rule.is_steady(learning, learning)
+    assert rule.reached(learning, learning)
     strict = SteadyRule(trend_tol=0.1)
-    assert not strict.is_steady(learning, learning)
+    assert strict.is_steady(learning, learning) and not strict.reached(learning, learning)
     with pytest.raises(ParameterError, match="min_runs"):
         SteadyRule(window=5, min_runs=4)
 
