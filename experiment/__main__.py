@@ -147,10 +147,10 @@ def _check_timing(spec, run_in: float | None, measurement: float | None) -> None
     from hoid.errors import ParameterError
     from hoid.protocol import RunTiming
 
-    ri = spec.run_in if run_in is None else run_in
-    me = spec.measurement if measurement is None else measurement
+    ri = spec.timing.run_in if run_in is None else run_in
+    me = spec.timing.measurement if measurement is None else measurement
     try:
-        RunTiming(duration=ri + me, run_in=ri, measurement=me, fs=spec.fs)
+        RunTiming(duration=ri + me, run_in=ri, measurement=me, fs=spec.timing.fs)
     except ParameterError as exc:
         raise ParameterError(f"--run-in {ri:g} s, --measurement {me:g} s: {exc}") from None
 

@@ -130,7 +130,7 @@ def realtime_bench(duration: float = 128.0, protocol: str = "bentinck2020",
 
     prepare_sdl_environment(headless=video == "dummy")
     spec = load_spec(protocol)
-    meas = max(1.0, duration - spec.run_in) if duration > spec.run_in else duration
+    meas = max(1.0, duration - spec.timing.run_in) if duration > spec.timing.run_in else duration
     run_in = duration - meas
     spec = spec.with_timing(run_in=run_in, measurement=meas)
     cond = spec.condition(condition)
@@ -192,8 +192,8 @@ def _operator_baseline(spec, n: int) -> float:
     from experiment.virtual import make_operator
 
     cond = spec.conditions[-1]
-    op, _ = make_operator(cond, spec.fs, 1)
-    ft, _, n_prev = forcing_arrays(spec, cond, cond.realisations[0])
+    op, _ = make_operator(cond, spec.timing.fs, 1)
+    ft, _, n_prev = forcing_arrays(spec, cond, cond.condition.target_realisations[0])
     n = min(n, len(ft) - n_prev - 1)
     step = op.step
     t0 = time.perf_counter()

@@ -7,7 +7,8 @@ The protocol model is :mod:`hoid.protocol`'s: :class:`SessionSpec` holds its
 :class:`~hoid.protocol.Condition` with the forcing set and the plant-input disturbance
 resolved.  :func:`experiment.protocol_adapter.spec_from_protocol` builds it; the
 training rule is the protocol's, as :class:`SteadyRule` (a subclass adding the
-session's numbers).
+session's gates and the decision screen's numbers).  Callers read the protocol types'
+fields directly (``spec.timing.fs``, ``spec.plan.training``, ``cond.condition.id``).
 """
 
 from __future__ import annotations
@@ -23,10 +24,7 @@ from hoid.forcing import ForcingSet, Multisine
 from hoid.models.plants import ControlledElement
 from hoid.protocol import Condition, ConditionOrder, RunTiming, SessionPlan, TrainingRule
 
-__all__ = ["ConditionSpec", "SteadyRule", "SessionSpec", "DisplayMode", "forcing_meta"]
-
-DisplayMode = Literal["preview", "pursuit", "compensatory"]
-DISPLAY_MODES = ("preview", "pursuit", "compensatory")
+__all__ = ["ConditionSpec", "SteadyRule", "SessionSpec", "forcing_meta"]
 
 
 def forcing_meta(m: Multisine, name: str, realisation: int, source: Mapping[str, Any]) -> dict[str, Any]:
@@ -41,6 +39,11 @@ def forcing_meta(m: Multisine, name: str, realisation: int, source: Mapping[str,
 class ConditionSpec:
     """One condition of a session: the protocol's :class:`hoid.protocol.Condition` with
     its forcing resolved.
+
+    Callers read the condition's own fields from ``condition`` (``condition.id``,
+    ``condition.plant``, ``condition.display``, ...); the protocol loader has checked
+    them (display mode, preview time), and this type checks only what it adds: the
+    target realisations exist in the forcing set, and a disturbance has its forcing.
 
     Parameters
     ----------
@@ -64,66 +67,13 @@ class ConditionSpec:
     def __post_init__(self) -> None:
         c = self.condition
         n = self.forcing.n_realisations
-        bad = [r for r in self.realisations if not 1 <= r <= n]
-        if bad or not self.realisations:
-            raise ParameterError(f"condition {c.id!r}: realisations {list(self.realisations)} "
+        bad = [r for r in c.target_realisations if not 1 <= r <= n]
+        if bad or not c.target_realisations:
+            raise ParameterError(f"condition {c.id!r}: realisations {list(c.target_realisations)} "
                                  f"must be in 1..{n}")
-        if c.display not in DISPLAY_MODES:
-            raise ParameterError(f"condition {c.id!r}: display={c.display!r}; allowed: "
-                                 f"{DISPLAY_MODES}")
-        if not (math.isfinite(c.preview_time) and c.preview_time >= 0):
-            raise ParameterError(f"condition {c.id!r}: preview_time={c.preview_time!r} s "
-                                 "must be >= 0")
-        if c.display != "preview" and c.preview_time != 0:
-            raise ParameterError(f"condition {c.id!r}: a {c.display} display has "
-                                 f"preview_time 0, got {c.preview_time} s")
         if c.disturbance and self.disturbance_input is None:
             raise ParameterError(f"condition {c.id!r}: disturbance on but no disturbance "
                                  "forcing function given")
-
-    # the protocol condition's fields, under the names the session uses
-    @property
-    def name(self) -> str:
-        return self.condition.id
-
-    @property
-    def label(self) -> str:
-        return self.condition.label
-
-    @property
-    def plant(self) -> ControlledElement:
-        return self.condition.plant
-
-    @property
-    def preview_time(self) -> float:
-        """s."""
-        return float(self.condition.preview_time)
-
-    @property
-    def display(self) -> DisplayMode:
-        return self.condition.display  # type: ignore[return-value]
-
-    @property
-    def disturbance(self) -> bool:
-        return bool(self.condition.disturbance)
-
-    @property
-    def realisations(self) -> tuple[int, ...]:
-        """1-based target realisations of this condition."""
-        return tuple(int(r) for r in self.condition.target_realisations)
-
-    @property
-    def operator(self) -> dict[str, Any]:
-        """The virtual operator: ``theta`` (model parameters) and ``remnant``
-        (``noise_ratio``, ``T_lr``), from the protocol's operator table."""
-        op = dict(self.condition.operator)
-        return {"theta": {k: v for k, v in op.items() if k not in ("noise_ratio", "T_lr")},
-                "remnant": {"noise_ratio": op.get("noise_ratio", 0.0), "T_lr": op.get("T_lr")}}
-
-    @property
-    def n_realisations(self) -> int:
-        """Target phase realisations of the forcing set."""
-        return self.forcing.n_realisations
 
     @property
     def base_periods(self) -> tuple[float, ...]:
@@ -145,14 +95,16 @@ class ConditionSpec:
             return forcing_meta(self.target(realisation), f"{fs.name}:target", realisation,
                                 {"set": fs.name, "which": "target", "source": fs.source})
         if self.disturbance_input is None:
-            raise ParameterError(f"condition {self.name!r} has no disturbance")
+            raise ParameterError(f"condition {self.condition.id!r} has no disturbance")
         return forcing_meta(self.disturbance_input, f"{fs.name}:disturbance", 1,
                             {"set": fs.name, "which": "disturbance",
                              "scaling": self.condition.disturbance_scaling, "source": fs.source})
 
     def meta(self) -> dict[str, Any]:
-        return {"name": self.name, "index": self.index, "label": self.label or self.name,
-                "disturbance": bool(self.disturbance), "display": self.display}
+        """The condition's run-metadata record."""
+        c = self.condition
+        return {"name": c.id, "index": self.index, "label": c.label or c.id,
+                "disturbance": bool(c.disturbance), "display": c.display}
 
 
 @dataclass(frozen=True)
@@ -249,7 +201,7 @@ class SessionSpec:
         if not isinstance(self.plan.training, SteadyRule):
             object.__setattr__(self, "plan", replace(self.plan, training=SteadyRule.from_training(
                 self.plan.training)))
-        names = [c.name for c in self.conditions]
+        names = [c.condition.id for c in self.conditions]
         if len(set(names)) != len(names):
             raise ProtocolError(f"protocol {self.protocol_name!r}: condition names {names} "
                                 "are not unique")
@@ -259,65 +211,6 @@ class SessionSpec:
                     raise ProtocolError(
                         f"protocol {self.protocol_name!r}: order table row {i + 1} {list(row)} "
                         f"is not a permutation of the conditions {names}")
-
-    # the protocol's timing and plan under the names the session uses
-    @property
-    def fs(self) -> float:
-        """Sample rate, Hz."""
-        return self.timing.fs
-
-    @property
-    def run_in(self) -> float:
-        """s."""
-        return self.timing.run_in
-
-    @property
-    def measurement(self) -> float:
-        """s."""
-        return self.timing.measurement
-
-    @property
-    def duration(self) -> float:
-        """Run length, s."""
-        return self.timing.duration
-
-    @property
-    def timing_limits(self) -> dict[str, float]:
-        """Real-time timing limits (``max_missed_steps``, ``max_lateness_p99_ms``)."""
-        return self.timing.limits()
-
-    @property
-    def rule(self) -> SteadyRule:
-        """The training rule."""
-        return self.plan.training  # type: ignore[return-value]
-
-    @property
-    def familiarisation_runs(self) -> int:
-        return self.plan.familiarisation_runs
-
-    @property
-    def measurement_runs(self) -> int:
-        return self.plan.measurement_runs
-
-    @property
-    def break_every(self) -> int:
-        return self.plan.break_every
-
-    @property
-    def break_s(self) -> float:
-        """s."""
-        return self.plan.break_s
-
-    @property
-    def order_table(self) -> tuple[tuple[str, ...], ...] | None:
-        return None if self.order is None else self.order.table
-
-    @property
-    def order_kind(self) -> str:
-        return "williams" if self.order is None else self.order.kind
-
-    def n_samples(self) -> int:
-        return self.timing.n_samples
 
     def analysis_problems(self) -> list[str]:
         """Why analysis would refuse runs of this timing (empty when it would accept them).
@@ -333,28 +226,28 @@ class SessionSpec:
         for c in self.conditions:
             for T in c.base_periods:
                 periods.setdefault(T, [])
-                if c.name not in periods[T]:
-                    periods[T].append(c.name)
+                if c.condition.id not in periods[T]:
+                    periods[T].append(c.condition.id)
         for T, conds in periods.items():
-            if abs(self.measurement - T) > 1e-9 * T:
-                out.append(f"measurement = {self.measurement:g} s is not one base period of the "
+            if abs(self.timing.measurement - T) > 1e-9 * T:
+                out.append(f"measurement = {self.timing.measurement:g} s is not one base period of the "
                            f"forcing of condition(s) {', '.join(conds)}; allowed: {T:g} s "
                            "(analysis reads exactly one base period)")
         return out
 
     def condition(self, name: str) -> ConditionSpec:
         for c in self.conditions:
-            if c.name == name:
+            if c.condition.id == name:
                 return c
         raise ProtocolError(f"protocol {self.protocol_name!r} has no condition {name!r}; "
-                            f"conditions: {[c.name for c in self.conditions]}")
+                            f"conditions: {[c.condition.id for c in self.conditions]}")
 
     def with_timing(self, *, run_in: float | None = None, measurement: float | None = None,
                     **kw: Any) -> "SessionSpec":
         """Copy with other run timing (short runs for demos and tests): the run is then
         run-in + measurement long; ``kw`` are other :class:`hoid.protocol.RunTiming` fields."""
-        ri = self.run_in if run_in is None else float(run_in)
-        me = self.measurement if measurement is None else float(measurement)
+        ri = self.timing.run_in if run_in is None else float(run_in)
+        me = self.timing.measurement if measurement is None else float(measurement)
         upd = dict(kw)
         if run_in is not None or measurement is not None:
             upd.setdefault("duration", ri + me)

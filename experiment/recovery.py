@@ -33,9 +33,9 @@ def new_manifest(spec: SessionSpec, path: Path, *, subject: str, input_kind: str
     seed = seed if seed is not None else zlib.crc32(f"{subject}/{spec.protocol_name}".encode())
     plan = {"order": order, "order_source": where["source"], "row": where["row"],
             "n_rows": where["n_rows"], "row_from": where["row_from"],
-            "familiarisation_runs": spec.familiarisation_runs, "rule": spec.rule.to_dict(),
-            "break_every": spec.break_every, "break_s": spec.break_s, "fs": spec.fs,
-            "run_in": spec.run_in, "measurement": spec.measurement, "seed": int(seed),
+            "familiarisation_runs": spec.plan.familiarisation_runs, "rule": spec.plan.training.to_dict(),
+            "break_every": spec.plan.break_every, "break_s": spec.plan.break_s, "fs": spec.timing.fs,
+            "run_in": spec.timing.run_in, "measurement": spec.timing.measurement, "seed": int(seed),
             "fast": fast, **(extra_plan or {})}
     proto = {"name": spec.protocol_name, "sha256": spec.protocol_sha256,
              "path": spec.protocol_path}
@@ -56,9 +56,9 @@ def resume_manifest(spec: SessionSpec, path: Path, *, input_kind: str,
             f"{spec.protocol_sha256[:12]}…); resume with the same protocol file")
     plan = m.data["plan"]
     for key in ("fs", "run_in", "measurement"):
-        if abs(float(plan[key]) - float(getattr(spec, key))) > 1e-9:
+        if abs(float(plan[key]) - float(getattr(spec.timing, key))) > 1e-9:
             raise DataError(f"{path}: the session runs with {key}={plan[key]}, not "
-                            f"{getattr(spec, key)}; resume with the same timing options")
+                            f"{getattr(spec.timing, key)}; resume with the same timing options")
     recover(spec, m, path.parent, log)
     m.event("resumed", input=input_kind)
     m.save()

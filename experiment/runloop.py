@@ -77,7 +77,7 @@ class RunRequest:
     base_meta: Mapping[str, Any]
     seed: int = 0
     #: timing limits (``max_missed_steps``, ``max_lateness_p99_ms``); default: the spec's
-    #: ``timing_limits``, else :func:`experiment.timing.default_limits`
+    #: ``timing.limits()``
     timing_limits: Mapping[str, float] | None = None
 
 
@@ -113,11 +113,11 @@ def forcing_arrays(spec: SessionSpec, cond: ConditionSpec, realisation: int
     Sample ``k`` of ``f_t`` is ``f_t(k/fs)``; the preview at step ``k`` is the view
     ``f_t[k : k + n_preview + 1]`` (no copy).
     """
-    n = spec.n_samples()
-    n_prev = int(round(cond.preview_time * spec.fs))
-    t = np.arange(n + n_prev) / spec.fs
+    n = spec.timing.n_samples
+    n_prev = int(round(cond.condition.preview_time * spec.timing.fs))
+    t = np.arange(n + n_prev) / spec.timing.fs
     ft = cond.target(realisation).signal(t)
-    if cond.disturbance:
+    if cond.condition.disturbance:
         fd = cond.disturbance_input.signal(t[:n])
     else:
         fd = np.zeros(n)
@@ -173,12 +173,11 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
     if loop not in LOOPS:
         raise ValueError(f"loop={loop!r}; allowed: {', '.join(LOOPS)}")
     cond = req.condition
-    fs = spec.fs
-    n = spec.n_samples()
+    fs = spec.timing.fs
+    n = spec.timing.n_samples
     ft, fd, n_prev = forcing_arrays(spec, cond, req.realisation)
     device.start_run(condition=cond, fs=fs, seed=req.seed)
-    limits = (req.timing_limits if req.timing_limits is not None
-              else getattr(spec, "timing_limits", None))
+    limits = req.timing_limits if req.timing_limits is not None else spec.timing.limits()
     render = display is not None and realtime
     if poll_events is None:
         if display is not None:
@@ -188,24 +187,8 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
         else:
             poll_events = list
     use = loop if realtime else "single-thread"
-    meta = dict(req.base_meta)
-    meta.update(
-        run_index=req.run_index, condition_run_index=req.condition_run_index, phase=req.phase,
-        status="partial", condition=cond.meta(), plant=cond.plant.to_dict(),
-        preview_time=cond.preview_time, display_mode=cond.display,
-        forcing={"target": cond.forcing_meta("target", req.realisation),
-                 "disturbance": cond.forcing_meta("disturbance") if cond.disturbance else None},
-        fs=fs, run_in=spec.run_in, measurement=spec.measurement, duration=spec.duration,
-        input=device.meta(),
-        display=(display.meta() if render else {"rendered": False}),
-        started_utc=utc_now(),
-    )
-    cols = {name: np.zeros(n, dtype=np.int64 if name == "k" else np.float64)
-            for name in rf.COLUMN_NAMES}
-    cols["k"][:] = np.arange(n)
-    cols["t"][:] = cols["k"] / fs
-    cols["f_t"][:] = ft[:n]
-    cols["f_d"][:] = fd
+    meta = _run_meta(spec, req, device, display.meta() if render else {"rendered": False})
+    cols = _columns(n, fs, ft, fd)
     batch = max(1, int(round(fs)))  # ~1 s per fsynced journal batch
     if not realtime:
         batch = max(batch, 20 * batch)  # fast mode: fewer, larger fsyncs
@@ -226,13 +209,13 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                                spin_s=spin_s, priority=priority, poll_events=poll_events,
                                on_step=on_step, on_frame=on_frame)
         else:
-            plan = ControlPlan(n=n, fs=fs, n_prev=n_prev, ft=ft, fd=fd, plant=cond.plant,
+            plan = ControlPlan(n=n, fs=fs, n_prev=n_prev, ft=ft, fd=fd, plant=cond.condition.plant,
                                device=device, spin_s=spin_s, priority=priority,
                                on_step=on_step)
             res = run_controlled(
                 plan, fixed={c: cols[c] for c in ("k", "t", "f_t", "f_d")},
                 ctrl_out={c: cols[c] for c in CONTROL_COLUMNS}, make_journal=make_journal,
-                batch=batch, display=display if render else None, display_mode=cond.display,
+                batch=batch, display=display if render else None, display_mode=cond.condition.display,
                 poll_events=poll_events, window_device=device, on_frame=on_frame, loop=use,
                 worker=worker, confirm=confirm)
     except _JournalFailed as jf:  # the journal could not even be created: nothing recorded
@@ -244,9 +227,38 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
     return _finish(spec, req, meta, cols, res, realtime, spin_s, limits, use)
 
 
+def _run_meta(spec: SessionSpec, req: RunRequest, device: InputDevice,
+              display_meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The run's metadata as it is known at its start (status ``partial``)."""
+    cond, c, timing = req.condition, req.condition.condition, spec.timing
+    meta = dict(req.base_meta)
+    meta.update(
+        run_index=req.run_index, condition_run_index=req.condition_run_index, phase=req.phase,
+        status="partial", condition=cond.meta(), plant=c.plant.to_dict(),
+        preview_time=c.preview_time, display_mode=c.display,
+        forcing={"target": cond.forcing_meta("target", req.realisation),
+                 "disturbance": cond.forcing_meta("disturbance") if c.disturbance else None},
+        fs=timing.fs, run_in=timing.run_in, measurement=timing.measurement,
+        duration=timing.duration, input=device.meta(), display=dict(display_meta),
+        started_utc=utc_now(),
+    )
+    return meta
+
+
+def _columns(n: int, fs: float, ft: np.ndarray, fd: np.ndarray) -> dict[str, np.ndarray]:
+    """The run's columns: ``k``, ``t``, ``f_t``, ``f_d`` filled, the control step's zero."""
+    cols = {name: np.zeros(n, dtype=np.int64 if name == "k" else np.float64)
+            for name in rf.COLUMN_NAMES}
+    cols["k"][:] = np.arange(n)
+    cols["t"][:] = cols["k"] / fs
+    cols["f_t"][:] = ft[:n]
+    cols["f_d"][:] = fd
+    return cols
+
+
 def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: float,
             limits, loop: str) -> RunOutcome:
-    fs = spec.fs
+    fs = spec.timing.fs
     n_done = res.n_done
     status, reason = res.status, res.reason
     if res.io_error is not None and status == "aborted":
@@ -263,7 +275,7 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
         reason = "control-loop timing outside the protocol's limits: " + "; ".join(
             verdict["reasons"])
     var_e = var_u = rms = None
-    sl = rf.measurement_slice({"fs": fs, "run_in": spec.run_in, "measurement": spec.measurement})
+    sl = rf.measurement_slice({"fs": fs, "run_in": spec.timing.run_in, "measurement": spec.timing.measurement})
     e_m, u_m = out["e"][sl], out["u"][sl]
     if e_m.size > 1:
         var_e, var_u = float(np.var(e_m)), float(np.var(u_m))
@@ -293,11 +305,11 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
                  realtime: bool, spin_s: float, priority: str, poll_events, on_step,
                  on_frame) -> LoopResult:
     """Steps and frames on one thread (fast mode; the single-thread baseline)."""
-    fs = spec.fs
+    fs = spec.timing.fs
     n = len(cols["k"])
     state = np.zeros(N_STATE)
     ctrl = [cols[c] for c in CONTROL_COLUMNS]
-    step = ControlStep(cond.plant, fs, device, ft, fd, n_prev, ctrl, state)
+    step = ControlStep(cond.condition.plant, fs, device, ft, fd, n_prev, ctrl, state)
     clock = StepClock(fs, spin_s=spin_s, realtime=realtime)
     # t0 is set before the journal is created so that the journal records it; the 0.25 s
     # lead covers creating and fsyncing the journal (real time only)
@@ -348,7 +360,7 @@ class _InlineFrames:
 
     def __init__(self, display, cond, ft, n_prev, fs, clock, spin_s, res: LoopResult,
                  on_frame, step: ControlStep):
-        self.display, self.mode, self.ft, self.n_prev, self.fs = (display, cond.display, ft,
+        self.display, self.mode, self.ft, self.n_prev, self.fs = (display, cond.condition.display, ft,
                                                                   n_prev, fs)
         self.clock, self.spin_s, self.res, self.on_frame, self.step = (clock, spin_s, res,
                                                                        on_frame, step)

@@ -5,7 +5,7 @@ the manifest holds them), so a resumed session continues exactly where it stoppe
 
 Order of conditions
 -------------------
-* the protocol's explicit table (``SessionSpec.order_table``, e.g. App. Table 6.1 as
+* the protocol's explicit table (``SessionSpec.order``, e.g. App. Table 6.1 as
   printed for bentinck2020), or
 * a Williams balanced Latin square over the conditions in protocol order
   (:func:`hoid.latin.williams_square`; 2n rows for an odd number n of conditions).
@@ -51,11 +51,11 @@ def condition_order(spec: SessionSpec, subject: str | int, row: int | None = Non
         The order and ``{"source": "table"|"williams", "row": r (0-based), "n_rows": n,
         "row_from": "subject id"|"--order-row"}``.
     """
-    if spec.order_table is not None:
-        rows = [list(r) for r in spec.order_table]
-        source = spec.order_kind
+    if spec.order is not None:
+        rows = [list(r) for r in spec.order.table]
+        source = spec.order.kind
     else:
-        names = [c.name for c in spec.conditions]
+        names = [c.condition.id for c in spec.conditions]
         rows = [[names[i] for i in row] for row in latin.williams_square(len(names))]
         source = "williams"
     if row is None:
@@ -95,11 +95,11 @@ def condition_runs(runs: Sequence[Mapping[str, Any]], condition: str) -> list[Ma
 def realisation_for(cond: ConditionSpec, n_complete: int) -> int:
     """Target realisation (1-based) of the next training/measurement run of a condition.
 
-    Cycling over the complete runs means any ``len(cond.realisations)`` consecutive
+    Cycling over the complete runs means any ``len(cond.condition.target_realisations)`` consecutive
     complete runs cover every realisation once (5 for bentinck2020), so the measurement
     runs, picked afterwards as the last steady runs, see each realisation once.
     """
-    return int(cond.realisations[n_complete % len(cond.realisations)])
+    return int(cond.condition.target_realisations[n_complete % len(cond.condition.target_realisations)])
 
 
 def next_action(spec: SessionSpec, order: Sequence[str], runs: Sequence[Mapping[str, Any]],
@@ -123,7 +123,7 @@ def next_action(spec: SessionSpec, order: Sequence[str], runs: Sequence[Mapping[
         state = conditions_state.get(name, {})
         if state.get("done"):
             n_done = pos + 1
-            if (spec.break_every > 0 and n_done % spec.break_every == 0
+            if (spec.plan.break_every > 0 and n_done % spec.plan.break_every == 0
                     and n_done < len(order) and name not in breaks_done):
                 return Action("break", condition=name)
             continue
@@ -131,11 +131,11 @@ def next_action(spec: SessionSpec, order: Sequence[str], runs: Sequence[Mapping[
         fam_ok = sum(1 for r in mine
                      if r["phase"] == "familiarisation" and r["status"] == "complete")
         n_attempts = sum(1 for r in mine if r["phase"] != "familiarisation")
-        if fam_ok < spec.familiarisation_runs:
-            return Action("run", name, "familiarisation", spec.condition(name).realisations[0],
+        if fam_ok < spec.plan.familiarisation_runs:
+            return Action("run", name, "familiarisation", spec.condition(name).condition.target_realisations[0],
                           None)
         done = [r for r in mine if r["phase"] != "familiarisation" and r["status"] == "complete"]
-        if len(done) >= spec.rule.max_runs and not state.get("continue_until"):
+        if len(done) >= spec.plan.training.max_runs and not state.get("continue_until"):
             return Action("decide", condition=name)
         limit = state.get("continue_until")
         if limit is not None and len(done) >= int(limit):
@@ -150,8 +150,8 @@ def steady_after(spec: SessionSpec, runs: Sequence[Mapping[str, Any]], condition
     """Run indices of the measurement runs if ``condition`` is now steady, else None."""
     done = [r for r in condition_runs(runs, condition)
             if r["phase"] != "familiarisation" and r["status"] == "complete"]
-    if spec.rule.reached([r["var_e"] for r in done], [r["var_u"] for r in done]):
-        return [int(r["run_index"]) for r in done[-spec.measurement_runs:]]
+    if spec.plan.training.reached([r["var_e"] for r in done], [r["var_u"] for r in done]):
+        return [int(r["run_index"]) for r in done[-spec.plan.measurement_runs:]]
     return None
 
 
@@ -160,7 +160,7 @@ def last_window(spec: SessionSpec, runs: Sequence[Mapping[str, Any]], condition:
     """Run indices of the last ``window`` complete training runs (the researcher's pick)."""
     done = [r for r in condition_runs(runs, condition)
             if r["phase"] != "familiarisation" and r["status"] == "complete"]
-    if len(done) < spec.measurement_runs:
+    if len(done) < spec.plan.measurement_runs:
         raise ParameterError(f"condition {condition!r} has {len(done)} complete runs; "
-                             f"{spec.measurement_runs} are needed as measurement runs")
-    return [int(r["run_index"]) for r in done[-spec.measurement_runs:]]
+                             f"{spec.plan.measurement_runs} are needed as measurement runs")
+    return [int(r["run_index"]) for r in done[-spec.plan.measurement_runs:]]

@@ -1,5 +1,13 @@
 """A session: a subject's whole experiment, from instructions to the last condition.
 
+This module holds the session's flow: its options, setting up the window, input device
+and control process, and the loop over the scheduler's actions.  The jobs of a session
+live beside it: one run and its outcome in :mod:`experiment.session_runs`, the screens
+between runs (instructions, "ready", breaks, the researcher's decision, reconnecting a
+joystick) in :mod:`experiment.session_screens`, the manifest in
+:mod:`experiment.manifest_writer` and its creation and resumption in
+:mod:`experiment.recovery`.
+
 :class:`Session` asks :func:`experiment.scheduler.next_action` what to do, runs it, and
 records the outcome in the manifest after every step, so ``--resume`` continues an
 interrupted or crashed session exactly where it stopped (:mod:`experiment.recovery`).
@@ -23,23 +31,23 @@ from pathlib import Path
 from typing import Any, Callable
 
 
-from hoid.errors import OutputError, ParameterError
+from hoid.errors import ParameterError
 from hoid.exitcodes import ExitCode
 from hoid.names import check_id, safe_path
-from hoid.provenance import software, utc_now
+from hoid.provenance import software
 
 from experiment import runfile as rf
 from experiment.calibrate import calibration_for_session
 from experiment.config import LocalConfig
 from experiment.inputs import (InputDevice, JoystickInput, KeyboardInput, MouseInput,
                                VirtualInput, prepare_sdl_environment)
-from experiment.instructions import TITLES, instruction_lines
 from experiment.manifest_writer import Manifest, SessionExistsError
 from experiment.plan import SessionSpec
-from experiment.recovery import finish_condition, new_manifest, resume_manifest
-from experiment.runloop import RunRequest, execute_run
-from experiment.scheduler import last_window, next_action, steady_after
+from experiment.recovery import new_manifest, resume_manifest
+from experiment.scheduler import next_action
 from experiment.screens import Screens, StopSession, stop_on_sigterm
+from experiment.session_runs import SessionRuns
+from experiment.session_screens import SessionScreens
 
 __all__ = ["SessionOptions", "Session", "software_info", "INPUT_KINDS"]
 
@@ -104,7 +112,7 @@ def software_info() -> dict[str, Any]:
     return software(pygame=pygame.version.ver, sdl=".".join(map(str, pygame.get_sdl_version())))
 
 
-class Session:
+class Session(SessionRuns, SessionScreens):
     """One subject's session (see the module docstring).
 
     Parameters
@@ -222,7 +230,7 @@ class Session:
         can no longer take the runs (e.g. a virtual joystick was attached since)."""
         if self.opt.fast:
             return
-        n = self.spec.n_samples()
+        n = self.spec.timing.n_samples
         if self._worker is None or not self._worker.usable(n):
             from experiment.realtime import ControlWorker
 
@@ -263,203 +271,3 @@ class Session:
             runs_here += 1
             if code is not None:
                 return code
-
-    # ================================================================== steps
-    def _progress(self, m: Manifest, act) -> tuple[str, str]:
-        """(subject's line, researcher's line) saying where the session is."""
-        pos = m.order.index(act.condition) + 1
-        n_cond = sum(1 for r in m.runs if r["condition"] == act.condition) + 1
-        subject = f"Condition {pos} of {len(m.order)}, run {n_cond}"
-        return subject, (f"condition {pos} of {len(m.order)} ({act.condition}), run {n_cond} "
-                         f"of it ({act.phase}), session run {m.next_run_index()}")
-
-    def _instructions(self, display: str, cond) -> None:
-        cfg = self.opt.config.display
-        lines = instruction_lines(display, orientation=cfg.orientation,
-                                  preview_time=cond.preview_time, input_kind=self.opt.input_kind,
-                                  texts=self.spec.instructions)
-        self.screens.wait_key("instructions", TITLES[display], lines)
-        self._shown_display = display
-
-    def _ready(self, m: Manifest, act, cond) -> None:
-        """The "ready" gate: instructions if the display type changed, then a key."""
-        if cond.display != self._shown_display:
-            self._instructions(cond.display, cond)
-        subject, researcher = self._progress(m, act)
-        if self.display is not None and not self.opt.headless:
-            self.opt.log(f"ready: {researcher}: waiting for the subject (Enter or Space)")
-        n = int(round(self.spec.countdown_s + 0.4999))
-        self.screens.wait_key("ready", "Ready?", [subject, "Press Enter or Space to start."],
-                              footer=f"The run starts after a {n} s countdown" if n else "")
-
-    def _device_back(self, m: Manifest) -> int | None:
-        """Wait for a lost joystick; DEVICE_LOST if it does not come back in time."""
-        if self._wait_reconnect():
-            return None
-        m.event("stopped", reason="joystick not reconnected")
-        m.save()
-        self.opt.log("joystick disconnected; reconnect it and continue with --resume")
-        return ExitCode.DEVICE_LOST
-
-    def _one_run(self, m: Manifest, act, base_meta) -> int | None:
-        spec, opt = self.spec, self.opt
-        if isinstance(self.device, JoystickInput) and not self.device.connected:
-            # unplugged between runs (on a screen): no run starts without the stick
-            code = self._device_back(m)
-            if code is not None:
-                return code
-        cond = spec.condition(act.condition)
-        if self._gate:
-            self._ready(m, act, cond)
-            self._gate = False
-        self.screens.countdown(spec.countdown_s)
-        idx = m.next_run_index()
-        _, where = self._progress(m, act)
-        name = rf.run_filename(opt.subject, cond.name, act.phase, idx)
-        seed = (int(m.data["plan"]["seed"]) * 1_000_003 + idx) % (2 ** 32)
-        m.add_run(run_index=idx, condition=cond.name, phase=act.phase,
-                  condition_run_index=act.condition_run_index, realisation=act.realisation,
-                  file=name, started_utc=utc_now(), seed=seed)
-        self.screens.notify("run")
-        req = RunRequest(cond, act.phase, act.realisation, idx, act.condition_run_index,
-                         safe_path(self.subject_dir, name), base_meta, seed)
-        self._ensure_worker()
-        out = execute_run(spec, req, self.device, display=self.display,
-                          realtime=not opt.fast, spin_s=opt.config.spin_s,
-                          priority=opt.config.priority,
-                          poll_events=None if self.display is not None else (lambda: []),
-                          on_step=opt.on_step, worker=self._worker,
-                          confirm=(self.screens.console.run_confirmation
-                                   if self.screens.console is not None else None))
-        verdict = getattr(out, "timing_verdict", None) or None
-        if verdict is None and out.status == "timing":
-            verdict = rf.read_meta(out.path).get("timing_verdict")
-        try:
-            m.finish_run(idx, status=out.status, reason=out.reason, n_samples=out.n_samples,
-                         var_e=out.var_e, var_u=out.var_u, rms_e=out.rms_e, ended_utc=utc_now(),
-                         missed_steps=out.timing.get("missed_steps"),
-                         lateness_p99_ms=out.timing.get("lateness_p99_ms"),
-                         **({"timing_verdict": verdict} if verdict is not None else {}))
-        except OSError:
-            if out.io_error is None:
-                raise
-            # the disk that refused the journal refuses the manifest too: the journal
-            # failure below is what the researcher needs to read (resume re-files the run)
-        opt.log(f"run {idx:3d} {cond.name:>12s} {act.phase:15s} {out.status:9s} "
-                f"rms_e={out.rms_e if out.rms_e is None else round(out.rms_e, 4)}  ({where})")
-        if out.io_error is not None:
-            # the disk is full or failing: nothing more can be recorded; what was written
-            # stays recoverable, and the session continues with --resume after `recover`
-            where = out.io_error["path"]
-            opt.log(f"run {idx:3d} STOPPED: cannot write {where}: {out.io_error['error']}")
-            try:
-                self.screens.wait_key("score", "Data cannot be written", [
-                    f"Cannot write {where}.", "The session stops; please call the researcher."],
-                    warn=True, footer="Press Enter to close")
-            except StopSession:
-                pass
-            raise OutputError(f"{where}: cannot write ({out.io_error['error']}); the session "
-                              f"stopped; free space, run `python -m experiment recover "
-                              f"{self.subject_dir}`, then continue with --resume")
-        if self.screens.stop_reason is not None or (
-                out.status == "aborted" and "window closed" in str(out.reason)):
-            # the run is kept as aborted; the session stops, resumable
-            raise StopSession(self.screens.stop_reason or "window closed")
-        if out.status == "invalid":
-            return self._device_back(m)
-        if out.status == "aborted":
-            choice = self.screens.ask_researcher(
-                "run-ended", "Run ended", ["The run was stopped and saved (aborted).",
-                                           "It does not count and will be repeated."],
-                {"c": "continue with the next run", "q": "quit (resume later)"},
-                auto="continue with the next run", warn=False)
-            if choice.startswith("quit"):
-                raise StopSession("researcher quit")
-            return None
-        if out.status == "timing":
-            reasons = list((verdict or {}).get("reasons") or ["timing limits not met"])
-            opt.log(f"run {idx:3d} TIMING: {'; '.join(reasons)}; not counted, repeated")
-            self.screens.wait_key("score", "Run repeated: timing", [
-                "The computer could not keep the 100 Hz control loop on time.",
-                *reasons[:3], "This run does not count; it will be repeated."], warn=True,
-                footer="Press Enter when you are ready for the next run")
-            return None
-        if act.phase == "training":
-            sel = steady_after(spec, m.runs, cond.name)
-            if sel is not None:
-                finish_condition(m, self.subject_dir, cond.name, sel, steady=True,
-                                 decision="rule")
-        score = "-" if out.rms_e is None else f"{out.rms_e:.3f} inch"
-        self.screens.wait_key("score", "Run complete", [f"RMS tracking error: {score}"],
-                              footer="Press Enter when you are ready for the next run")
-        if m.conditions[cond.name]["done"]:
-            self._gate = True  # the next run is another condition's
-        return None
-
-    def _decide(self, m: Manifest, name: str) -> None:
-        """After max_runs without steady performance: the researcher accepts or continues."""
-        spec = self.spec
-        rule = spec.rule
-        done = [r for r in m.runs if r["condition"] == name and r["phase"] != "familiarisation"
-                and r["status"] == "complete"]
-        win = done[-rule.window:]
-        cv_e = rule.measures([r["var_e"] for r in done])[0]
-        cv_u = rule.measures([r["var_u"] for r in done])[0]
-        pos = m.order.index(name) + 1
-        lines = [f"Condition {name} ({pos} of {len(m.order)}): {len(done)} complete runs, "
-                 "not steady.",
-                 f"Last {len(win)} runs (var(e), var(u) in inch²):"]
-        lines += [f"run {r['run_index']}: var(e) = {r['var_e']:.4g}, var(u) = {r['var_u']:.4g}"
-                  for r in win]
-        lines += [f"CV over these runs: var(e) {cv_e:.3f}, var(u) {cv_u:.3f}; "
-                  f"steady needs both <= {rule.tolerance:g}"]
-        self.opt.log(f"decision: condition {name}: {len(done)} runs without steady performance "
-                     f"(CV var(e) {cv_e:.3f}, var(u) {cv_u:.3f}, tolerance {rule.tolerance:g})")
-        choice = self.screens.ask_researcher(
-            "decision", "Researcher: performance not steady", lines,
-            {"a": f"accept the last {spec.measurement_runs} runs",
-             "c": f"continue {rule.window} more runs"}, auto="accept")
-        if choice.startswith("continue"):
-            m.conditions[name]["continue_until"] = len(done) + rule.window
-            m.event("continue training", condition=name, until=len(done) + rule.window,
-                    cv_var_e=cv_e, cv_var_u=cv_u)
-            m.save()
-            return
-        attended = not self.opt.headless and self.display is not None
-        finish_condition(m, self.subject_dir, name, last_window(spec, m.runs, name),
-                         steady=False,
-                         decision="researcher accepted (A)" if attended
-                         else "max_runs reached (unattended: accepted)")
-        self._gate = True
-
-    def _break(self, m: Manifest, after: str) -> None:
-        import time
-
-        t0 = time.monotonic()
-        how = self.screens.break_timer(self.spec.break_s)
-        m.data["breaks"].append({"after_condition": after, "planned_s": self.spec.break_s,
-                                 "taken_s": round(time.monotonic() - t0, 1), "ended": how,
-                                 "utc": utc_now()})
-        m.save()
-        self._gate = True
-
-    def _wait_reconnect(self) -> bool:
-        import time
-
-        dev = self.device
-        if not isinstance(dev, JoystickInput):
-            return True
-        timeout = self.opt.reconnect_timeout
-        t_end = None if timeout is None else time.monotonic() + timeout
-        self.screens.show("reconnect", "Reconnect the joystick",
-                          ["The joystick was disconnected.",
-                           "The run was stopped and kept (marked invalid)."], warn=True,
-                          footer="Waiting for the joystick ...")
-        while True:
-            self.screens.events()  # hands JOYDEVICEADDED to the device; a quit stops
-            if dev.connected:
-                self._gate = True
-                return True
-            if t_end is not None and time.monotonic() >= t_end:
-                return False
-            time.sleep(0.02)

@@ -1,12 +1,10 @@
 """The virtual operator of a condition: :class:`hoid.simulate.StepOperator` set up from
 the condition's plant, display and operator description.
 
-``ConditionSpec.operator`` is a mapping with
-
-* ``theta``: parameter mapping (names as in :mod:`hoid.models.operator`), required;
-* ``equalisation``: ``gain``/``SI``/``DI`` (default: the plant kind);
-* ``remnant``: ``{"noise_ratio": r, "T_lr": s}`` (default: none; ``T_lr`` defaults to
-  the plant's, 0.2 s SI / 12 s DI).
+The protocol condition's operator table (:attr:`hoid.protocol.Condition.operator`) holds
+the model parameters (names as in :mod:`hoid.models.operator`; the model's equalisation
+is the plant kind) and the remnant's ``noise_ratio`` (default 0) and ``T_lr`` (default:
+the plant's, 0.2 s SI / 12 s DI).
 
 The remnant gain is set by the foundation from the expected noise ratio for the run's
 forcing functions; each run gets its own seed (session seed and run index), so runs
@@ -33,7 +31,7 @@ class OperatorFactory:
         self._K_r: dict[tuple[str, float], float] = {}
 
     def __call__(self, condition: ConditionSpec, fs: float, seed: int):
-        key = (condition.name, float(fs))
+        key = (condition.condition.id, float(fs))
         op, desc = make_operator(condition, fs, seed, K_r=self._K_r.get(key))
         self._K_r[key] = float(op.K_r)
         return op, desc
@@ -49,28 +47,25 @@ def make_operator(condition: ConditionSpec, fs: float, seed: int, realisation: i
     from hoid.models.remnant import RemnantSpec
     from hoid.simulate import StepOperator
 
-    op = condition.operator
-    if not op or "theta" not in op:
-        raise ProtocolError(f"condition {condition.name!r} has no virtual-operator parameters "
-                            "(operator.theta); the virtual input needs them")
-    eq = op.get("equalisation", condition.plant.kind)
-    model = PreviewModel(eq, condition.display)
-    theta = {k: float(v) for k, v in dict(op["theta"]).items() if k in model.names}
+    c = condition.condition
+    op = dict(c.operator)
+    if not op:
+        raise ProtocolError(f"condition {c.id!r} has no virtual-operator parameters "
+                            "(operator table); the virtual input needs them")
+    eq = c.plant.kind
+    model = PreviewModel(eq, c.display)
+    theta = {k: float(v) for k, v in c.model_params.items() if k in model.names}
     missing = [n for n in model.names if n not in theta]
     if missing:
-        raise ProtocolError(f"condition {condition.name!r}: virtual-operator parameters "
+        raise ProtocolError(f"condition {c.id!r}: virtual-operator parameters "
                             f"{missing} missing for the {model.label} model (needs {model.names})")
-    rem = op.get("remnant")
-    remnant = None
-    if rem:
-        remnant = RemnantSpec(float(rem.get("noise_ratio", 0.0)),
-                              None if rem.get("T_lr") is None else float(rem["T_lr"]))
+    remnant = RemnantSpec(float(op.get("noise_ratio", 0.0)),
+                          None if op.get("T_lr") is None else float(op["T_lr"]))
     ft = condition.target(realisation)
-    fd = condition.disturbance_input if condition.disturbance else None
-    so = StepOperator(condition.plant, model, theta, fs=fs, remnant=remnant, forcing_t=ft,
+    fd = condition.disturbance_input if c.disturbance else None
+    so = StepOperator(c.plant, model, theta, fs=fs, remnant=remnant, forcing_t=ft,
                       forcing_d=fd, seed=int(seed), K_r=K_r)
-    desc = {"model": {"class": "PreviewModel", "equalisation": eq, "display": condition.display},
-            "theta": theta, "remnant": (None if remnant is None else
-                                        {"noise_ratio": remnant.noise_ratio, "T_lr": remnant.T_lr}),
+    desc = {"model": {"class": "PreviewModel", "equalisation": eq, "display": c.display},
+            "theta": theta, "remnant": {"noise_ratio": remnant.noise_ratio, "T_lr": remnant.T_lr},
             "K_r": float(so.K_r), "seed": int(seed)}
     return so, desc

@@ -182,6 +182,12 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def shown(value: Any) -> str:
+    """``repr(value)`` for an error line, cut to 80 characters."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def validate_meta(meta: Any, where: Any, *, journal: bool = False) -> dict[str, Any]:
     """Check run metadata as read from a file; return it as a dict.
 
@@ -195,11 +201,8 @@ def validate_meta(meta: Any, where: Any, *, journal: bool = False) -> dict[str, 
         Naming ``where`` (the file), the key, the value and what is allowed.
     """
     def bad(key: str, allowed: str) -> RunFileError:
-        v = meta.get(key)
-        text = repr(v)
-        if len(text) > 80:
-            text = text[:77] + "..."
-        return RunFileError(f"{where}: run metadata {key} = {text}; allowed: {allowed}")
+        return RunFileError(f"{where}: run metadata {key} = {shown(meta.get(key))}; "
+                            f"allowed: {allowed}")
 
     if not isinstance(meta, dict):
         raise RunFileError(f"{where}: run metadata is a JSON {type(meta).__name__}, not an "

@@ -15,7 +15,7 @@ from typing import Any
 
 from hoid.names import ID_RULE, is_id
 
-from .format import PHASES, RunFileError
+from .format import PHASES, RunFileError, shown
 
 __all__ = ["MANIFEST_NAME", "MANIFEST_FORMAT", "ManifestError", "read_manifest",
            "validate_manifest"]
@@ -48,10 +48,8 @@ def validate_manifest(data: Any, where: str | os.PathLike, *, session: bool = Fa
         what is allowed.
     """
     def bad(key: str, value: Any, allowed: str) -> ManifestError:
-        text = repr(value)
-        if len(text) > 80:
-            text = text[:77] + "..."
-        return ManifestError(f"{where}: session manifest key {key} = {text}; allowed: {allowed}")
+        return ManifestError(f"{where}: session manifest key {key} = {shown(value)}; "
+                             f"allowed: {allowed}")
 
     if not isinstance(data, dict):
         raise ManifestError(f"{where}: session manifest is a JSON {type(data).__name__}, not "

@@ -97,7 +97,7 @@ def test_unplugged_stick_gives_invalid_run_and_resumable_session(tmp_path, sdl, 
 def test_stick_unplugged_between_runs_blocks_the_next_run(tmp_path, sdl, smoke_spec):
     spec = smoke_spec.with_timing(run_in=0.2, measurement=0.8)
     vj = sdl()
-    n = int(round(spec.duration * spec.fs))
+    n = int(round(spec.timing.duration * spec.timing.fs))
 
     def on_step(k):
         if k == n - 1:  # after the last sample: the removal is seen on the score screen

@@ -51,7 +51,7 @@ def test_protocol_timing_limits_are_validated(tmp_path):
     p = _protocol_with(tmp_path, "max_missed_steps = 2\nmax_lateness_p99_ms = 1.5\n")
     assert load_protocol(p).timing.limits() == {"max_missed_steps": 2,
                                                "max_lateness_p99_ms": 1.5}
-    assert load_spec(p).timing_limits == {"max_missed_steps": 2, "max_lateness_p99_ms": 1.5}
+    assert load_spec(p).timing.limits() == {"max_missed_steps": 2, "max_lateness_p99_ms": 1.5}
     for line, msg in (("max_missed_steps = 1.5\n", "timing.max_missed_steps' = 1.5 is invalid"),
                       ("max_missed_steps = -1\n", "must be an integer >= 0"),
                       ("max_missed_steps = true\n", "timing.max_missed_steps' = True"),
@@ -78,7 +78,7 @@ def _run(folder, spec, *, name="S_SI-td_train_r001.parquet", on_step=None, limit
 @pytest.mark.slow
 def test_stall_in_the_control_path_is_flagged_timing_and_not_analysed(tmp_path, smoke_spec):
     spec = smoke_spec.with_timing(run_in=0.5, measurement=1.5)
-    with ControlWorker(spec.n_samples()) as worker:  # one control process for both runs
+    with ControlWorker(spec.timing.n_samples) as worker:  # one control process for both runs
         pid = worker._proc.pid
         out = _run(tmp_path, spec, on_step=_stall_control, worker=worker)
         # limits from the protocol: looser ones accept the same stall (and a shorter run

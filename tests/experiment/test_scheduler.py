@@ -113,7 +113,7 @@ def test_five_consecutive_complete_runs_see_every_realisation(bentinck_spec):
 def test_timing_runs_do_not_count_and_are_repeated(smoke_spec):
     from experiment.scheduler import next_action, steady_after
 
-    order = [c.name for c in smoke_spec.conditions]
+    order = [c.condition.id for c in smoke_spec.conditions]
     name = order[0]
     runs = [{"condition": name, "phase": "familiarisation", "status": "complete", "run_index": 1},
             {"condition": name, "phase": "training", "status": "complete", "var_e": 1.0,

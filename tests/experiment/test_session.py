@@ -37,7 +37,7 @@ def test_fast_session_stops_resumes_and_completes(tmp_path, smoke_spec):
     assert files == sorted(r["file"] for r in m["runs"])
     assert not list(subj.glob(".*"))  # no journals or temporaries left
     for name, st in m["conditions"].items():
-        assert st["done"] and len(st["measurement_runs"]) == smoke_spec.measurement_runs
+        assert st["done"] and len(st["measurement_runs"]) == smoke_spec.plan.measurement_runs
         for i in st["measurement_runs"]:
             rec = next(r for r in m["runs"] if r["run_index"] == i)
             run = rf.read_run(subj / rec["file"])
@@ -46,7 +46,7 @@ def test_fast_session_stops_resumes_and_completes(tmp_path, smoke_spec):
             # one base period of the smoke forcing after the 2 s run-in
             assert len(run.measurement()) == 3000
     meas = rf.find_runs(tmp_path, phase="measurement")
-    assert len(meas) == 2 * smoke_spec.measurement_runs
+    assert len(meas) == 2 * smoke_spec.plan.measurement_runs
     assert [rf.read_meta(p)["run_index"] for p in meas] == sorted(
         i for st in m["conditions"].values() for i in st["measurement_runs"])
     assert rf.find_runs(subj, phase="familiarisation", condition="DI-t", status=None)
