@@ -48,11 +48,12 @@ from typing import Any, Mapping
 import numpy as np
 
 from hoid.errors import DataError
+from hoid.models.plants import OPERATOR_PLANT_KINDS
 
 __all__ = ["canonical_plant", "import_recordings", "read_recording", "OPERATOR_MODELS"]
 
 #: Operator equalisations that can be named for a plant of another kind.
-OPERATOR_MODELS = ("gain", "SI", "DI")
+OPERATOR_MODELS = OPERATOR_PLANT_KINDS
 _SIGNALS = ("f_t", "f_d", "x", "u", "e")
 
 

@@ -13,6 +13,8 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from hoid.models.parameters import PARAMETER_UNITS
+
 if TYPE_CHECKING:  # pragma: no cover
     from analysis.subject import SubjectResult
 
@@ -101,24 +103,6 @@ def html_table(df: pd.DataFrame, columns: Mapping[str, str], left: Sequence[str]
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
 
 
-_SUMMARY_COLS = {
-    "condition": "condition", "plant": "H<sub>ce</sub>", "disturbance": "f<sub>d</sub>", "n_runs": "runs",
-    "var_e_total": "σ²<sub>e</sub> [in²]", "var_u_total": "σ²<sub>u</sub> [in²]",
-    "noise_ratio": "σ²<sub>un</sub>/σ²<sub>u</sub>", "noise_ratio_std": "± (runs)",
-    "meas_t_omega_c": "ω<sub>c,t</sub> [rad/s]", "meas_t_phase_margin": "φ<sub>m,t</sub> [deg]",
-    "meas_d_omega_c": "ω<sub>c,d</sub> [rad/s]", "meas_d_phase_margin": "φ<sub>m,d</sub> [deg]",
-    "mcruer_t_omega_c": "McRuer ω<sub>c</sub>", "mcruer_t_phase_margin": "McRuer φ<sub>m</sub>",
-}
-_SPREAD_COLS = {"condition": "condition", "spread_H_cl_t": "H<sub>cl,t</sub>", "spread_H_cl_d": "H<sub>cl,d</sub>",
-                "spread_H_ot_t": "H<sub>ot</sub>(ω<sub>t</sub>)", "spread_H_ot_d": "H<sub>ot</sub>(ω<sub>d</sub>)",
-                "spread_H_ox_t": "H<sub>ox</sub>(ω<sub>t</sub>)", "spread_H_ox_d": "H<sub>ox</sub>(ω<sub>d</sub>)"}
-_SYMBOL = {"K_e": "K<sub>e*</sub>", "T_Le": "T<sub>L,e*</sub>", "T_le": "T<sub>l,e*</sub>", "tau_v": "τ<sub>v</sub>",
-           "omega_nms": "ω<sub>nms</sub>", "zeta_nms": "ζ<sub>nms</sub>", "K_f": "K<sub>f</sub>",
-           "tau_f": "τ<sub>f</sub>", "T_lf": "T<sub>l,f</sub>"}
-_UNITS = {"K_e": "-", "T_Le": "s", "T_le": "s", "tau_v": "s", "omega_nms": "rad/s", "zeta_nms": "-",
-          "K_f": "-", "tau_f": "s", "T_lf": "s"}
-
-
 def _anchor(text: str) -> str:
     return "".join(ch if ch.isalnum() else "-" for ch in text).strip("-").lower()
 
@@ -188,8 +172,7 @@ _SPREAD_COLS = {"condition": "condition", "spread_H_cl_t": "H<sub>cl,t</sub> [-]
 SYMBOL = {"K_e": "K<sub>e*</sub>", "T_Le": "T<sub>L,e*</sub>", "T_le": "T<sub>l,e*</sub>", "tau_v": "τ<sub>v</sub>",
           "omega_nms": "ω<sub>nms</sub>", "zeta_nms": "ζ<sub>nms</sub>", "K_f": "K<sub>f</sub>",
           "tau_f": "τ<sub>f</sub>", "T_lf": "T<sub>l,f</sub>"}
-UNITS = {"K_e": "-", "T_Le": "s", "T_le": "s", "tau_v": "s", "omega_nms": "rad/s", "zeta_nms": "-",
-         "K_f": "-", "tau_f": "s", "T_lf": "s"}
+UNITS = PARAMETER_UNITS
 _QUALITY_COLS = {"condition": "condition", "file": "run file", "used": "used", "status": "status",
                  "status_reason": "reason", "missed_steps": "missed steps", "doubled_steps": "doubled steps",
                  "lateness_p99_ms": "lateness p99 [ms]", "lateness_max_ms": "lateness max [ms]",

@@ -40,6 +40,7 @@ from hoid.freqdata import FrequencyData
 from hoid.identify import IdentificationResult, available_methods, get_method
 from hoid.metrics import NO_CROSSOVER, Crossover, fitted_crossover
 from hoid.models.operator import model_for_plant
+from hoid.models.plants import OPERATOR_PLANT_KINDS
 
 Progress = Callable[[str], None]
 
@@ -238,7 +239,7 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
         opts_all[m].update((method_options or {}).get(m, {}))
     named = operator_model or fd.meta.get("operator_model")
     try:
-        if kind in ("gain", "SI", "DI"):
+        if kind in OPERATOR_PLANT_KINDS:
             model = model_for_plant(kind, fd.preview_time)
         elif named:
             from hoid.models.operator import PreviewModel

@@ -19,18 +19,36 @@ import numpy as np
 from experiment.runfile import run_filename, write_run
 from hoid.forcing import ForcingSet, load_forcing
 from hoid.models.operator import PreviewModel
-from hoid.models.plants import ControlledElement, double_integrator, single_integrator
+from hoid.models.plants import PLANT_GAIN, ControlledElement, double_integrator, single_integrator
 from hoid.models.remnant import RemnantSpec
 from hoid.simulate import simulate_time
 
 __all__ = ["SimCondition", "PAPER2_CONDITIONS", "write_simulated_subject", "PAPER2_THETA"]
 
-#: Paper II Table II operator parameters (preview, τ_p = 2 s).
-PAPER2_THETA: dict[str, dict[str, float]] = {
-    "SI": dict(K_e=1.25, tau_v=0.23, omega_nms=13.0, zeta_nms=0.13, K_f=1.0, tau_f=0.60, T_lf=0.15),
-    "DI": dict(K_e=0.33, T_Le=1.27, tau_v=0.33, omega_nms=7.4, zeta_nms=0.13, K_f=0.95,
-               tau_f=1.05, T_lf=1.15),
-}
+def _paper2_theta() -> dict[str, dict[str, float]]:
+    # Paper II Table II operator parameters (preview, τ_p = 2 s), data/reference/paper2_table2.toml
+    from hoid.reference import parameter_set
+
+    return {kind: dict(parameter_set("paper2_table2", kind)) for kind in ("SI", "DI")}
+
+
+def _paper2_conditions() -> tuple["SimCondition", ...]:
+    theta = _paper2_theta()
+    si, di = single_integrator(PLANT_GAIN["SI"]), double_integrator(PLANT_GAIN["DI"])
+    return (SimCondition("SI-ft", si, False, 0.3, theta["SI"]),
+            SimCondition("SI-ftfd", si, True, 0.3, theta["SI"]),
+            SimCondition("DI-ft", di, False, 0.6, theta["DI"]),
+            SimCondition("DI-ftfd", di, True, 0.6, theta["DI"]))
+
+
+def __getattr__(name: str):
+    # PAPER2_THETA (Paper II Table II) and PAPER2_CONDITIONS are read from data/reference
+    # on first use, never at import (PEP 562)
+    if name == "PAPER2_THETA":
+        return _paper2_theta()
+    if name == "PAPER2_CONDITIONS":
+        return _paper2_conditions()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -48,14 +66,6 @@ class SimCondition:
         return PreviewModel(self.plant.kind, "preview")
 
 
-PAPER2_CONDITIONS: tuple[SimCondition, ...] = (
-    SimCondition("SI-ft", single_integrator(1.5), False, 0.3, PAPER2_THETA["SI"]),
-    SimCondition("SI-ftfd", single_integrator(1.5), True, 0.3, PAPER2_THETA["SI"]),
-    SimCondition("DI-ft", double_integrator(5.0), False, 0.6, PAPER2_THETA["DI"]),
-    SimCondition("DI-ftfd", double_integrator(5.0), True, 0.6, PAPER2_THETA["DI"]),
-)
-
-
 def _forcing_meta(ms, name: str, realisation: int | None) -> dict[str, Any]:
     h = np.asarray(ms.harmonics)
     return {"name": name, "harmonics": h.tolist(),
@@ -65,7 +75,7 @@ def _forcing_meta(ms, name: str, realisation: int | None) -> dict[str, Any]:
 
 
 def write_simulated_subject(folder: str | Path, subject: str, *,
-                            conditions: Sequence[SimCondition] = PAPER2_CONDITIONS,
+                            conditions: Sequence[SimCondition] | None = None,
                             forcing: ForcingSet | str = "bentinck2020", n_runs: int = 5,
                             seed: int = 0, fs: float = 100.0, run_in: float = 8.0,
                             preview_time: float = 2.0, manifest: bool = True,
@@ -94,6 +104,8 @@ def write_simulated_subject(folder: str | Path, subject: str, *,
     list of Path
         The run files written.
     """
+    if conditions is None:
+        conditions = _paper2_conditions()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     fset = load_forcing(forcing) if isinstance(forcing, str) else forcing

@@ -41,6 +41,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from hoid.errors import DataError, HoidError
+from hoid.models.parameters import PARAMETER_NAMES
 from hoid.models.plants import ControlledElement, from_spec
 from hoid.resources import reference_dir
 
@@ -60,13 +61,7 @@ __all__ = [
     "pool_sizes",
 ]
 
-#: Plant gains of the thesis' simulations: SI 1.5/s; DI 5/s² (App. Table 5.1, the
-#: preliminary report, van der El et al.); Paper I Table III and Paper II Table II print
-#: 1.5 for DI (data/README.md, "Known inconsistencies")
-PLANT_GAIN: dict[str, float] = {"SI": 1.5, "DI": 5.0}
 
-PARAMETER_NAMES: tuple[str, ...] = ("K_e", "T_Le", "T_le", "tau_v", "omega_nms", "zeta_nms",
-                                    "K_f", "tau_f", "T_lf", "K_n", "tau_n", "T_ln")
 _KINDS = ("parameters", "limits", "pools", "pool_sizes")
 _COMMON = {"kind", "source", "description", "notes"}
 

@@ -27,12 +27,15 @@ broadcast: ``theta`` may be an array of shape ``(..., n_par)`` (last axis ordere
 from __future__ import annotations
 
 import abc
+import functools
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Literal, Mapping, Sequence
 
 import numpy as np
 
 from hoid.errors import ParameterError, check_option
+from hoid.models.parameters import PARAMETER_NAMES, PARAMETER_TEXT
 
 __all__ = [
     "PARAMETERS",
@@ -57,27 +60,29 @@ class ParameterInfo:
     description: str
 
 
-# Bounds: Paper II Table III (K_e, T_Le, tau_v, omega_nms, zeta_nms, K_f, tau_f, T_lf).
-# T_le (gain-plant lag) and the near-viewpoint parameters are not bounded in the thesis;
-# the ranges below are wide, documented choices.  Typical values: Paper II Table II (SI)
-# except T_Le (DI) and T_le (gain; McRuer-style lag).
-PARAMETERS: dict[str, ParameterInfo] = {
-    p.name: p
-    for p in (
-        ParameterInfo("K_e", "-", 0.1, 2.0, 1.25, "equalisation gain K_e*"),
-        ParameterInfo("T_Le", "s", 0.6, 3.0, 1.27, "equalisation lead time constant T_L,e* (DI)"),
-        ParameterInfo("T_le", "s", 0.05, 3.0, 0.5, "equalisation lag time constant T_l,e* (gain plant)"),
-        ParameterInfo("tau_v", "s", 0.1, 0.4, 0.23, "feedback (visual) time delay"),
-        ParameterInfo("omega_nms", "rad/s", 4.0, 16.0, 13.0, "neuromuscular natural frequency"),
-        ParameterInfo("zeta_nms", "-", 0.05, 1.0, 0.13, "neuromuscular damping ratio"),
-        ParameterInfo("K_f", "-", 0.1, 2.0, 1.0, "far-viewpoint (prefilter) gain"),
-        ParameterInfo("tau_f", "s", 0.3, 2.0, 0.6, "far-viewpoint look-ahead time (negative delay)"),
-        ParameterInfo("T_lf", "s", 0.1, 1.6, 0.15, "far-viewpoint lag time constant"),
-        ParameterInfo("K_n", "-", 0.0, 2.0, 0.0, "near-viewpoint gain"),
-        ParameterInfo("tau_n", "s", 0.0, 2.0, 0.0, "near-viewpoint look-ahead time"),
-        ParameterInfo("T_ln", "s", 0.0, 2.0, 0.0, "near-viewpoint lag time constant"),
-    )
-}
+#: bounds of the parameters that Paper II Table III does not bound: T_le (gain-plant lag)
+#: and the near viewpoint; wide, documented choices
+_UNTABLED_BOUNDS: dict[str, tuple[float, float]] = {
+    "T_le": (0.05, 3.0), "K_n": (0.0, 2.0), "tau_n": (0.0, 2.0), "T_ln": (0.0, 2.0)}
+
+
+@functools.cache
+def _parameters() -> Mapping[str, ParameterInfo]:
+    # Bounds: Paper II Table III (data/reference/paper2_table3.toml, the table the SSID
+    # candidate pool is built from too), else _UNTABLED_BOUNDS
+    from hoid.reference import limits
+
+    table = limits("paper2_table3")
+    bounds = {**_UNTABLED_BOUNDS, **{k: (float(a), float(b)) for k, (a, b) in table.items()}}
+    return MappingProxyType({n: ParameterInfo(n, u, *bounds[n], t, d) for n, u, t, d in PARAMETER_TEXT})
+
+
+def __getattr__(name: str):
+    # PARAMETERS (name -> ParameterInfo) reads the Table III bounds on first use, never
+    # at import (PEP 562)
+    if name == "PARAMETERS":
+        return _parameters()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 @dataclass(frozen=True)
@@ -92,7 +97,11 @@ class ParameterSpec:
 
     @classmethod
     def of(cls, names: Sequence[str]) -> "ParameterSpec":
-        info = [PARAMETERS[n] for n in names]
+        return _spec_of(tuple(names))
+
+    @classmethod
+    def _build(cls, names: tuple[str, ...]) -> "ParameterSpec":
+        info = [_parameters()[n] for n in names]
         return cls(tuple(names), tuple(i.unit for i in info), tuple(i.lower for i in info),
                    tuple(i.upper for i in info), tuple(i.typical for i in info))
 
@@ -116,6 +125,11 @@ class ParameterSpec:
 
     def __len__(self) -> int:
         return len(self.names)
+
+
+@functools.cache
+def _spec_of(names: tuple[str, ...]) -> ParameterSpec:
+    return ParameterSpec._build(names)
 
 
 def nms_response(omega: np.ndarray, omega_nms, zeta_nms) -> np.ndarray:
@@ -198,7 +212,11 @@ class PreviewModel(_Model):
         self.equalisation = equalisation
         self.display = display
         self.names = _EQ_NAMES[equalisation] + ("tau_v", "omega_nms", "zeta_nms") + _DISPLAY_NAMES[display]
-        self.spec = ParameterSpec.of(self.names)
+
+    @property
+    def spec(self) -> ParameterSpec:
+        """Names, units, bounds (Paper II Table III) and typical values of the parameters."""
+        return ParameterSpec.of(self.names)
 
     @property
     def label(self) -> str:
@@ -279,10 +297,13 @@ class VanDerElModel(_Model):
     to 0 (McRuer: T_Le only for DI, T_le only for a gain plant).
     """
 
-    names = ("K_e", "T_Le", "T_le", "tau_v", "omega_nms", "zeta_nms", "K_f", "tau_f", "T_lf",
-             "K_n", "tau_n", "T_ln")
-    spec = ParameterSpec.of(names)
+    names = PARAMETER_NAMES
     label = "full"
+
+    @property
+    def spec(self) -> ParameterSpec:
+        """Names, units, bounds (Paper II Table III) and typical values of the parameters."""
+        return ParameterSpec.of(self.names)
 
     def __repr__(self) -> str:
         return "VanDerElModel()"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any, Literal, Mapping
 
 import numpy as np
@@ -22,10 +23,19 @@ __all__ = [
     "transfer_function",
     "from_spec",
     "PLANT_KINDS",
+    "OPERATOR_PLANT_KINDS",
+    "PLANT_GAIN",
 ]
 
 PlantKind = Literal["gain", "SI", "DI", "tf"]
 PLANT_KINDS: tuple[str, ...] = ("gain", "SI", "DI", "tf")
+#: the standard plants, each with its own operator equalisation (gain plant: lag; SI:
+#: gain; DI: lead; Paper I Sec. II-A) and so its own model and parameter set
+OPERATOR_PLANT_KINDS: tuple[str, ...] = ("gain", "SI", "DI")
+#: Plant gains of the thesis' simulations: SI 1.5/s; DI 5/s² (App. Table 5.1, the
+#: preliminary report, van der El et al.); Paper I Table III and Paper II Table II print
+#: 1.5 for DI (data/README.md, "Known inconsistencies")
+PLANT_GAIN: Mapping[str, float] = MappingProxyType({"SI": 1.5, "DI": 5.0})
 
 
 @dataclass(frozen=True)
@@ -136,13 +146,13 @@ def gain(K: float = 1.0) -> ControlledElement:
     return ControlledElement((K,), (1.0,), "gain", K)
 
 
-def single_integrator(K: float = 1.5) -> ControlledElement:
+def single_integrator(K: float = PLANT_GAIN["SI"]) -> ControlledElement:
     """Single-integrator (rate-control) plant ``K/s``."""
     K = _check_gain(K)
     return ControlledElement((K,), (1.0, 0.0), "SI", K)
 
 
-def double_integrator(K: float = 5.0) -> ControlledElement:
+def double_integrator(K: float = PLANT_GAIN["DI"]) -> ControlledElement:
     """Double-integrator (acceleration-control) plant ``K/s²``."""
     K = _check_gain(K)
     return ControlledElement((K,), (1.0, 0.0, 0.0), "DI", K)
@@ -153,7 +163,7 @@ def transfer_function(num, den) -> ControlledElement:
     return ControlledElement(tuple(np.atleast_1d(num)), tuple(np.atleast_1d(den)), "tf", 1.0)
 
 
-_FACTORIES = {"gain": gain, "SI": single_integrator, "DI": double_integrator}
+_FACTORIES = dict(zip(OPERATOR_PLANT_KINDS, (gain, single_integrator, double_integrator)))
 
 
 def from_spec(spec: str | Mapping[str, Any], K: float | None = None) -> ControlledElement:

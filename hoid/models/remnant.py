@@ -8,6 +8,8 @@ Sec. IV-B3): 0.2 s for single-integrator plants, 12 s for double integrators.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
 
 import numpy as np
 
@@ -15,12 +17,17 @@ from hoid.errors import ParameterError
 
 __all__ = ["RemnantSpec", "remnant_filter", "default_remnant_lag", "DEFAULT_T_LR"]
 
-DEFAULT_T_LR: dict[str, float] = {"SI": 0.2, "DI": 12.0, "gain": 0.2, "tf": 0.2}
+#: remnant lag time constant T_lr per thesis plant, s (Paper I Sec. IV-C, Paper II
+#: Sec. IV-B3); a protocol must give T_lr for any other plant
+DEFAULT_T_LR: Mapping[str, float] = MappingProxyType({"SI": 0.2, "DI": 12.0})
+#: T_lr used by simulations of the other plants (gain, any transfer function), s: the
+#: SI value, a lag far above the crossover region
+_OTHER_T_LR = 0.2
 
 
 def default_remnant_lag(plant_kind: str) -> float:
     """Default remnant lag time constant T_lr (s) for a plant kind."""
-    return DEFAULT_T_LR.get(plant_kind, 0.2)
+    return DEFAULT_T_LR.get(plant_kind, _OTHER_T_LR)
 
 
 def remnant_filter(omega, K_r: float = 1.0, T_lr: float = 0.2) -> np.ndarray:

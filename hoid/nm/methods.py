@@ -46,6 +46,7 @@ from hoid.identify.result import IdentificationResult
 from hoid.identify.uncertainty import at_bound, gauss_newton_stderr
 from hoid.metrics import vaf
 from hoid.models.operator import PreviewModel, model_for_plant
+from hoid.models.plants import OPERATOR_PLANT_KINDS
 from hoid.nm.cost import KINDS, Cost, CostRows
 from hoid.multiloop import multiloop_fc
 from hoid.nm.optimizer import multistart_nm
@@ -78,7 +79,7 @@ METHODS: dict[str, MethodInfo] = {m.name: m for m in (
 def default_model(data) -> PreviewModel:
     """Reduced preview model for the data's plant kind and preview time."""
     kind = data.plant.kind
-    if kind not in ("gain", "SI", "DI"):
+    if kind not in OPERATOR_PLANT_KINDS:
         raise DataError(f"plant kind {kind!r} has no standard operator equalisation; pass model=")
     return model_for_plant(kind, data.preview_time)
 

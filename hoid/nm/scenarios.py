@@ -16,7 +16,7 @@ import numpy as np
 
 from hoid.models.operator import PreviewModel
 from hoid.models.plants import double_integrator, single_integrator
-from hoid.reference import PLANT_GAIN
+from hoid.models.plants import PLANT_GAIN
 
 __all__ = ["BASE_PERIOD", "paper2_forcing", "reference_case", "REFERENCE_PARAMETERS"]
 

@@ -10,25 +10,12 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 
-
 from hoid.errors import HoidError, ProtocolError
 from hoid.forcing import ForcingSet, forcing_from_mapping, load_forcing
 from hoid.latin import is_carryover_balanced, is_latin, williams_square
 from hoid.models.plants import ControlledElement, from_spec
 from hoid.names import ID_RULE, is_id
-from hoid.reference import PARAMETER_NAMES
 from hoid.resources import protocol_dirs
-
-#: longest run a protocol may ask for, s (one hour; the thesis' runs are 128 s)
-MAX_RUN_S = 3600.0
-
-
-DISPLAYS: tuple[str, ...] = ("preview", "pursuit", "compensatory")
-#: operator keys of a condition: model parameters + remnant noise ratio σ²_un/σ²_u and lag T_lr (s)
-OPERATOR_KEYS: tuple[str, ...] = PARAMETER_NAMES + ("noise_ratio", "T_lr")
-#: remnant lag-time constant per plant (Paper I Sec. IV-C, Paper II Sec. IV-B3), s
-DEFAULT_T_LR: Mapping[str, float] = MappingProxyType({"SI": 0.2, "DI": 12.0})
-_REMNANT_KEYS = ("noise_ratio", "T_lr")
 from hoid.protocol.model import (
     DEFAULT_T_LR,
     DISPLAYS,

@@ -15,6 +15,7 @@ from hoid.errors import ParameterError, ProtocolError
 from hoid.forcing import ForcingSet, Multisine, plant_input_disturbance
 from hoid.latin import is_carryover_balanced, subject_row
 from hoid.models.plants import ControlledElement
+from hoid.models.remnant import DEFAULT_T_LR  # noqa: F401 (part of hoid.protocol's interface)
 from hoid.reference import PARAMETER_NAMES
 
 #: longest run a protocol may ask for, s (one hour; the thesis' runs are 128 s)
@@ -24,8 +25,6 @@ MAX_RUN_S = 3600.0
 DISPLAYS: tuple[str, ...] = ("preview", "pursuit", "compensatory")
 #: operator keys of a condition: model parameters + remnant noise ratio σ²_un/σ²_u and lag T_lr (s)
 OPERATOR_KEYS: tuple[str, ...] = PARAMETER_NAMES + ("noise_ratio", "T_lr")
-#: remnant lag-time constant per plant (Paper I Sec. IV-C, Paper II Sec. IV-B3), s
-DEFAULT_T_LR: Mapping[str, float] = MappingProxyType({"SI": 0.2, "DI": 12.0})
 _REMNANT_KEYS = ("noise_ratio", "T_lr")
 
 

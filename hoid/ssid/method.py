@@ -18,6 +18,7 @@ from hoid.errors import DataError, HoidError, ParameterError, check_option
 from hoid.identify.registry import register
 from hoid.identify.result import IdentificationResult
 from hoid.ssid import pool as _pool
+from hoid.models.plants import OPERATOR_PLANT_KINDS
 from hoid.ssid.pool import UNITS, CandidatePool
 from hoid.ssid.search import search_pool
 
@@ -26,7 +27,7 @@ __all__ = ["ssid", "identify_arrays", "result_from_search"]
 
 def _plant_kind(plant) -> str:
     kind = getattr(plant, "kind", "tf")
-    if kind not in ("gain", "SI", "DI"):
+    if kind not in OPERATOR_PLANT_KINDS:
         raise ParameterError(f"SSID needs a gain, SI or DI plant (operator equalisation); got "
                              f"plant kind {kind!r}")
     return kind
@@ -96,7 +97,7 @@ def identify_arrays(omega, H, plant, *, pool: CandidatePool | None = None,
 
 
 @register("SSID", family="ssid", needs_disturbance=False, data_used="H_cl,t = X/F_t at omega_t",
-          quick_options={"density": 1}, plant_kinds=("gain", "SI", "DI"))
+          quick_options={"density": 1}, plant_kinds=OPERATOR_PLANT_KINDS)
 def ssid(data, *, pool: CandidatePool | None = None, density: int | None = None,
          display: Literal["preview", "pursuit"] | None = None, phase_margin_deg: float = 0.0,
          alpha_positive: bool = False, dtype: str = "float64", k_best: int = 10,

@@ -32,6 +32,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from hoid.errors import DataError, ParameterError, check_option
+from hoid.models.parameters import PARAMETER_UNITS
 
 __all__ = [
     "DEFAULT_LIMITS",
@@ -68,8 +69,7 @@ FEEDBACK_NAMES: dict[str, tuple[str, ...]] = {
     "SI": ("K_e", "tau_v", "omega_nms", "zeta_nms"),
     "DI": ("K_e", "T_Le", "tau_v", "omega_nms", "zeta_nms"),
 }
-UNITS = {"K_e": "-", "T_Le": "s", "T_le": "s", "tau_v": "s", "omega_nms": "rad/s",
-         "zeta_nms": "-", "K_f": "-", "tau_f": "s", "T_lf": "s"}
+UNITS = PARAMETER_UNITS
 
 
 def grid(lo: float, hi: float, n: int, name: str = "parameter") -> np.ndarray:

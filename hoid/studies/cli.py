@@ -62,7 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--polish", action="store_true",
                     help="also run every Nelder-Mead method with the polish step (<method>_polish)")
     ap.add_argument("--starts", type=int, help="Nelder-Mead random starts (default: the method's, quick 20)")
-    ap.add_argument("--di-gain", type=float, default=5.0, help="DI plant gain K of K/s^2 (default 5; papers print 1.5)")
+    ap.add_argument("--di-gain", type=float, default=None,
+                    help="DI plant gain K of K/s^2 (default: the protocol's, else 5; papers print 1.5); given, it overrides the protocol")
     ap.add_argument("--protocol", metavar="NAME|PATH",
                     help="take plants, preview, operator parameters, remnant lag, forcing set, disturbance "
                          "scaling and timing from this experiment protocol (e.g. bentinck2020)")

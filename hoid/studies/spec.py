@@ -36,7 +36,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from hoid.errors import ParameterError, check_option
-from hoid.reference import PLANT_GAIN
+from hoid.models.plants import PLANT_GAIN
+from hoid.models.remnant import DEFAULT_T_LR
 
 __all__ = [
     "NOISE_RATIOS",
@@ -70,10 +71,6 @@ DF_SPREAD = "DF_spread"
 STUDIES: tuple[str, ...] = ("paper2", "paper1", "umethods")
 DISTURBANCE_SCALINGS: tuple[str, ...] = ("plant_input", "output_equivalent")
 REMNANT_MODES: tuple[str, ...] = ("noise_ratio", "fixed_gain", "shared_gain")
-#: remnant lag time constants T_l,r (s): Paper I Sec. IV-C, Paper II Sec. IV-B3
-REMNANT_LAG: dict[str, float] = {"SI": 0.2, "DI": 12.0}
-#: plant gains (:data:`hoid.reference.PLANT_GAIN`); the DI gain is an option
-DEFAULT_PLANT_GAIN: dict[str, float] = dict(PLANT_GAIN)
 
 
 def _crc(text: str) -> int:
@@ -237,7 +234,7 @@ def _cells(table: str, plants: Sequence[str], ratios: Sequence[float],
         for nr in ratios:
             if not 0.0 <= float(nr) < 1.0:
                 raise ParameterError(f"noise ratio {nr!r} must be in [0, 1)")
-            cells.append(Cell(p, float(plant_gain[p]), float(nr), REMNANT_LAG[p], dict(cond.params), table,
+            cells.append(Cell(p, float(plant_gain[p]), float(nr), DEFAULT_T_LR[p], dict(cond.params), table,
                               float(cond.preview_time or 2.0)))
     return tuple(cells)
 
@@ -246,7 +243,7 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
                 plants: Sequence[str] | None = None, noise_ratios: Sequence[float] | None = None,
                 methods: Sequence[str] | None = None, densities: Sequence[int] | None = None,
                 ssid_density: int = PAPER2_SSID_DENSITY, ssid_options: Mapping[str, Any] | None = None,
-                nm_options: Mapping[str, Any] | None = None, di_gain: float = 5.0,
+                nm_options: Mapping[str, Any] | None = None, di_gain: float | None = None,
                 n_targets: int | None = None, polish: bool = False, protocol: str | None = None,
                 forcing: str | None = None, disturbance_scaling: str | None = None,
                 remnant: str = "noise_ratio") -> StudySpec:
@@ -278,8 +275,10 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         thesis' un-polished one (both reported).
     ssid_options, nm_options : mapping, optional
         Extra options passed to SSID / to the Nelder-Mead methods.
-    di_gain : float
-        Gain K of the DI plant K/s^2 (default 5; the papers print 1.5, see data/README.md, "Known inconsistencies").
+    di_gain : float, optional
+        Gain K of the DI plant K/s^2: default the protocol's, else
+        :data:`hoid.models.plants.PLANT_GAIN` (5; the papers print 1.5, see data/README.md,
+        "Known inconsistencies").  Given, it overrides the protocol, 5 included.
     n_targets : int, optional
         Target realisations (runs) per realisation, default 5 (quick 2).
     protocol : str, optional
@@ -287,7 +286,7 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         cells take plant gains, preview time, operator parameters and remnant lag from
         its target-and-disturbance condition of each plant, the study its forcing set,
         disturbance scaling, sample rate and run-in.  ``forcing``,
-        ``disturbance_scaling`` and ``di_gain`` (when not 5) override it; every setting
+        ``disturbance_scaling`` and ``di_gain``, when given, override it; every setting
         is in the fingerprint and in each result row.
     forcing, disturbance_scaling : str, optional
         Forcing set (shipped name) and disturbance reading (:data:`DISTURBANCE_SCALINGS`);
@@ -299,7 +298,7 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
     check_option("remnant", remnant, REMNANT_MODES)
     if disturbance_scaling is not None:
         check_option("disturbance_scaling", disturbance_scaling, DISTURBANCE_SCALINGS)
-    gains = dict(DEFAULT_PLANT_GAIN, DI=float(di_gain))
+    gains = dict(PLANT_GAIN, DI=PLANT_GAIN["DI"] if di_gain is None else float(di_gain))
     if not gains["DI"] > 0:
         raise ParameterError(f"di_gain={di_gain!r} must be > 0")
     plants = tuple(plants or ("SI", "DI"))
@@ -341,7 +340,7 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         raise ParameterError(f"methods {labels} contain duplicates")
     setup: dict[str, Any] = {"forcing": "bentinck2020", "disturbance_scaling": "plant_input"}
     if protocol:
-        cells, setup = _protocol_cells(protocol, plants, ratios, di_gain if di_gain != 5.0 else None)
+        cells, setup = _protocol_cells(protocol, plants, ratios, None if di_gain is None else gains["DI"])
     else:
         cells = _cells(table, plants, ratios, gains)
     if forcing is not None:

@@ -125,3 +125,60 @@ def test_pool_vector_eq21():
     with pytest.raises(DataError, match="n >= 2"):
         ref.pool_vector(0.0, 1.0, 1)
     assert np.all(np.diff(ref.pool_vector(4, 16, 48)) > 0)
+
+
+#: Paper II Table III, top half, as printed: [min, max] per parameter (s, rad/s, -)
+_TABLE3_PRINTED = {"K_e": (0.1, 2.0), "T_Le": (0.6, 3.0), "tau_v": (0.1, 0.4), "omega_nms": (4.0, 16.0),
+                   "zeta_nms": (0.05, 1.0), "K_f": (0.1, 2.0), "tau_f": (0.3, 2.0), "T_lf": (0.1, 1.6)}
+
+
+@pytest.mark.parametrize("kind", ["SI", "DI"])
+def test_nm_bounds_and_ssid_pool_are_one_table(kind):
+    # Paper II applies the Table III limits to every identification method: the
+    # Nelder-Mead bounds (the model's parameter spec, with the task rule for a 2 s
+    # preview) and the ends of the SSID candidate-pool grids are the printed limits
+    from hoid.identify.bounds import task_spec
+    from hoid.models.operator import PARAMETERS, PreviewModel
+    from hoid.ssid.pool import DEFAULT_LIMITS, CandidatePool
+
+    assert {k: tuple(v) for k, v in ref.limits("paper2_table3").items()} == _TABLE3_PRINTED
+    spec = task_spec(PreviewModel(kind, "preview").spec, 2.0)
+    pool = CandidatePool.from_steps(kind)
+    for name in spec.names:
+        lo, hi = _TABLE3_PRINTED[name]
+        i = spec.names.index(name)
+        assert (spec.lower[i], spec.upper[i]) == (lo, hi), name
+        assert (PARAMETERS[name].lower, PARAMETERS[name].upper) == (lo, hi), name
+        if name != "K_f":  # K_f is not gridded: SSID finds it by the quadratic minimisation
+            assert DEFAULT_LIMITS[name] == (lo, hi), name
+            assert (pool.grids[name][0], pool.grids[name][-1]) == pytest.approx((lo, hi), abs=1e-12), name
+    assert "K_f" in spec.names and "K_f" not in pool.grids
+
+
+def test_table3_file_changes_both_families(tmp_path, monkeypatch):
+    # one source: a changed limit in the data file moves the NM bound and the SSID grid
+    import shutil
+
+    from hoid import resources
+    from hoid.models import operator
+    from hoid.ssid import pool
+
+    data = tmp_path / "data"
+    shutil.copytree(resources.data_dir(), data)
+    table = data / "reference" / "paper2_table3.toml"
+    table.write_text(table.read_text(encoding="utf-8").replace("tau_v = [0.1, 0.4]", "tau_v = [0.12, 0.38]"),
+                     encoding="utf-8")
+    caches = (operator._parameters, operator._spec_of, pool._reference_defaults)
+    for c in caches:
+        c.cache_clear()
+    monkeypatch.setattr(resources, "data_dir", lambda: data)
+    try:
+        i = operator.PreviewModel("DI").spec.names.index("tau_v")
+        assert operator.PreviewModel("DI").spec.lower[i] == 0.12
+        assert operator.PreviewModel("DI").spec.upper[i] == 0.38
+        g = pool.CandidatePool.from_steps("DI").grids["tau_v"]
+        assert (g[0], g[-1]) == pytest.approx((0.12, 0.38), abs=1e-12)
+    finally:
+        monkeypatch.undo()
+        for c in caches:
+            c.cache_clear()

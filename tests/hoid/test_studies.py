@@ -363,3 +363,21 @@ def test_forcing_study_specs_and_side_by_side_table(tmp_path):
     assert tab.loc[("DI", 0.5, "U2_td"), "a / x"] == 2.0 and tab.loc[("DI", 0.5, "U2_td"), "b / y"] == 5.0
     text = write_side_by_side(tab, tmp_path, command="python -m hoid study forcing").read_text()
     assert "| DI | 0.5 | U2_td | 2 | 5 |" in text
+
+
+def test_an_explicit_di_gain_overrides_the_protocol_even_at_5(tmp_path):
+    # "not given" is None, not the default value: --di-gain 5 must beat a protocol's 1.5
+    from hoid.protocol import protocol_path
+    from hoid.studies.cli import build_parser
+
+    text = protocol_path("bentinck2020").read_text(encoding="utf-8")
+    assert text.count('{ type = "DI", gain = 5.0 }') == 2
+    path = tmp_path / "di15.toml"
+    path.write_text(text.replace('{ type = "DI", gain = 5.0 }', '{ type = "DI", gain = 1.5 }'), encoding="utf-8")
+    kw = dict(quick=True, protocol=str(path), plants=["DI"], noise_ratios=[0.5])
+    assert build_study("paper2", **kw).cells[0].plant_gain == 1.5
+    for typed, gain in ((["--di-gain", "5"], 5.0), (["--di-gain", "5.0"], 5.0), ([], 1.5)):
+        args = build_parser().parse_args(["paper2", *typed])
+        assert build_study("paper2", di_gain=args.di_gain, **kw).cells[0].plant_gain == gain, typed
+    # without a protocol the default is the thesis' simulation gain, 5/s^2
+    assert build_study("paper2", quick=True, plants=["DI"], noise_ratios=[0.5]).cells[0].plant_gain == 5.0
