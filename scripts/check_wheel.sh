@@ -28,8 +28,9 @@ for cli in manctl-hoid manctl-experiment manctl-analysis; do
   "$bin/$cli" --help >/dev/null
 done
 "$bin/python" -m hoid demo --protocol smoke >/dev/null
-"$bin/python" -m experiment plan --protocol bentinck2020 --subject S01 >/dev/null 2>&1 \
-  || "$bin/python" -m experiment latin-square --protocol bentinck2020 >/dev/null
+# each command on its own: a failure of either fails the check
+"$bin/python" -m experiment plan --protocol bentinck2020 --subject S01 >/dev/null
+"$bin/python" -m experiment latin-square 4 --labels SI-t,SI-td,DI-t,DI-td >/dev/null
 "$bin/python" - <<'PY'
 from hoid.identify.registry import available_methods, get_method
 from hoid.protocol import available_protocols, load_protocol

@@ -27,7 +27,7 @@ from .format import (COLUMN_NAMES, COLUMNS, FORMAT_NAME, FORMAT_VERSION, JOURNAL
                      validate_meta)
 from .journal import Journal, read_journal
 from .manifest import MANIFEST_NAME, ManifestError, read_manifest, validate_manifest
-from .reader import Run, file_sha256, find_runs, read_meta, read_run
+from .reader import Run, find_runs, read_meta, read_run
 from .recovery import (Recovered, clean_temp_files, find_journals, find_temp_files,
                        recover_all, recover_journal)
 from .writer import link_no_clobber, rephase_run, write_run
@@ -39,7 +39,7 @@ __all__ = [
     "read_run", "read_meta", "find_runs", "run_filename", "parse_run_filename",
     "journal_path", "run_path_of_journal", "read_journal", "recover_journal",
     "recover_all", "Recovered", "find_journals", "find_temp_files", "clean_temp_files",
-    "timing_stats", "measurement_slice", "file_sha256", "rephase_run", "fsync_dir",
+    "timing_stats", "measurement_slice", "rephase_run", "fsync_dir",
     "atomic_write_bytes", "link_no_clobber", "MANIFEST_NAME", "ManifestError",
     "read_manifest", "validate_manifest",
 ]

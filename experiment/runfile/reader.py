@@ -8,7 +8,6 @@ readable.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import dataclass
@@ -22,7 +21,7 @@ import pyarrow.parquet as pq
 from .format import (COLUMN_NAMES, COLUMNS, META_KEY, RunFileError, data_checksum,
                      measurement_slice, validate_meta)
 
-__all__ = ["Run", "read_meta", "read_run", "find_runs", "meta_of_schema", "file_sha256"]
+__all__ = ["Run", "read_meta", "read_run", "find_runs", "meta_of_schema"]
 
 
 @dataclass(frozen=True)
@@ -193,12 +192,3 @@ def find_runs(directory: str | os.PathLike, *, phase: str | None = None,
                 and (subject is None or m.get("subject") == subject)):
             out.append((str(m.get("subject")), int(m.get("run_index") or 0), p))
     return [p for _, _, p in sorted(out)]
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 of a file's bytes (used for protocol hashes)."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 16), b""):
-            h.update(chunk)
-    return h.hexdigest()

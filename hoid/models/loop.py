@@ -22,7 +22,6 @@ __all__ = [
     "control_target",
     "control_disturbance",
     "control_remnant",
-    "error_target",
     "open_loop_target",
     "open_loop_disturbance",
     "LoopResponse",
@@ -58,11 +57,6 @@ def control_disturbance(H_ce, H_ox):
 def control_remnant(H_ce, H_ox):
     """``U/N = −H_ox/(1 + H_ce·H_ox)``."""
     return -H_ox / (1.0 + H_ce * H_ox)
-
-
-def error_target(H_ce, H_ot, H_ox):
-    """``E/F_t = 1 − X/F_t``."""
-    return 1.0 - closed_loop_target(H_ce, H_ot, H_ox)
 
 
 def open_loop_target(H_ce, H_ot, H_ox):

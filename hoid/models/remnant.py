@@ -1,7 +1,8 @@
-"""Remnant filter ``H_r = K_r/(1 + T_lr jω)`` (Paper I Eq. 1; Prelim. Eq. 7.2).
+"""Remnant of the virtual operator: noise ratio and the lag of its filter
+``H_r = K_r/(1 + T_lr jω)`` (Paper I Eq. 1; Prelim. Eq. 7.2).
 
 The remnant is low-pass filtered Gaussian white noise added to the plant output that
-the operator perceives.  Default lag time constants (Paper I Sec. IV-C, Paper II
+the operator perceives (the filter itself runs in :mod:`hoid.simulate`).  Default lag time constants (Paper I Sec. IV-C, Paper II
 Sec. IV-B3): 0.2 s for single-integrator plants, 12 s for double integrators.
 """
 
@@ -11,11 +12,10 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Mapping
 
-import numpy as np
 
 from hoid.errors import ParameterError
 
-__all__ = ["RemnantSpec", "remnant_filter", "default_remnant_lag", "DEFAULT_T_LR"]
+__all__ = ["RemnantSpec", "default_remnant_lag", "DEFAULT_T_LR"]
 
 #: remnant lag time constant T_lr per thesis plant, s (Paper I Sec. IV-C, Paper II
 #: Sec. IV-B3); a protocol must give T_lr for any other plant
@@ -28,11 +28,6 @@ _OTHER_T_LR = 0.2
 def default_remnant_lag(plant_kind: str) -> float:
     """Default remnant lag time constant T_lr (s) for a plant kind."""
     return DEFAULT_T_LR.get(plant_kind, _OTHER_T_LR)
-
-
-def remnant_filter(omega, K_r: float = 1.0, T_lr: float = 0.2) -> np.ndarray:
-    """Frequency response ``K_r/(1 + T_lr jω)``; ``omega`` in rad/s."""
-    return K_r / (1.0 + T_lr * 1j * np.asarray(omega, dtype=float))
 
 
 @dataclass(frozen=True)
