@@ -1,5 +1,5 @@
-"""The shape of the source tree: imports run one way and form no cycle, modules stay
-small, and the shipped text cites the thesis, not the lines of a text file."""
+"""The shape of the source tree: imports run one way and form no cycle, and modules
+stay small (the shipped text is checked in tests/test_product_text.py)."""
 
 from __future__ import annotations
 
@@ -122,27 +122,6 @@ def test_no_pygame_outside_the_display_stack(graph):
         if name.split(".")[0] in ("hoid", "analysis") or name.startswith("experiment.runfile"):
             text = path.read_text(encoding="utf-8")
             assert not re.search(r"^\s*(import|from)\s+pygame", text, re.M), f"{name} imports pygame"
-
-
-SHIPPED = [ROOT / d for d in ("hoid", "experiment", "analysis", "data", "protocols", "docs", "scripts")] \
-    + [ROOT / "README.md"]
-#: text that belongs to how the work was organised, or cites lines of the thesis' text
-#: file (which is not shipped) instead of its chapters, sections, tables and equations
-FORBIDDEN = re.compile(r"seed lines|seeds? README|issue §|Status \(lead|[Oo]ther engineers|this session"
-                       r"|\bengineers'|\(issue \d+\)|\blines? \d{3,4}\b"
-                       r"|\b[Tt]he seed (gives|says|text|prints)")
-
-
-def test_shipped_text_is_product_text():
-    bad = []
-    for base in SHIPPED:
-        files = [base] if base.is_file() else [p for p in base.rglob("*")
-                                               if p.suffix in (".py", ".md", ".toml", ".txt", ".sh")]
-        for p in files:
-            for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1):
-                if FORBIDDEN.search(line):
-                    bad.append(f"{p.relative_to(ROOT)}:{i}: {line.strip()[:100]}")
-    assert not bad, "\n".join(bad)
 
 
 #: modules may be longer only where one compiled kernel cannot be split
