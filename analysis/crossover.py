@@ -25,7 +25,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from hoid.errors import DataError, ParameterError
+from hoid.errors import DataError, ParameterError, check_option
 
 __all__ = ["forcing_bandwidth", "forcing_spectrum", "mcruer_prediction", "mcruer_constants",
            "mcruer_file", "DROP_FACTOR"]
@@ -77,9 +77,7 @@ def forcing_spectrum(omega, amplitude, *, scaling: str = "plant_input", plant=No
     a = np.abs(np.asarray(amplitude, dtype=float))
     if scaling == "plant_input":
         return a
-    if scaling != "output_equivalent":
-        raise ParameterError(f"disturbance scaling {scaling!r} is not allowed; choose "
-                             "'plant_input' or 'output_equivalent'")
+    check_option("disturbance scaling", scaling, ("plant_input", "output_equivalent"))
     if plant is None:
         raise ParameterError("an output-equivalent disturbance needs the plant to undo its shaping")
     return a * np.abs(plant.freqresp(np.asarray(omega, dtype=float)))

@@ -11,6 +11,7 @@ import importlib
 import sys
 
 from hoid import __version__
+from hoid.errors import cli_main
 from hoid.exitcodes import EPILOG, ExitCode
 
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -67,11 +68,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"hoid: command {cmd!r} is not available in this build", file=sys.stderr)
             return ExitCode.INTERNAL
         raise
-    try:
-        return int(mod.main(rest) or 0)
-    except KeyboardInterrupt:
-        print("hoid: interrupted", file=sys.stderr)
-        return ExitCode.INTERRUPTED
+    # each command reports its own errors through cli_main; this catches what escapes
+    # before it (an interrupt while the command's modules load)
+    return cli_main("hoid", lambda: mod.main(rest))
 
 
 if __name__ == "__main__":

@@ -24,7 +24,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from hoid.errors import DataError, ParameterError
+from hoid.errors import DataError, ParameterError, check_option
 
 __all__ = ["mae", "vaf", "eps_ol", "eps_cl", "df_spread", "snr_weights", "Crossover", "NO_CROSSOVER",
            "PHASE_MARGIN_BRANCH", "phase_margin_deg", "crossover", "fitted_crossover", "model_open_loops"]
@@ -303,8 +303,7 @@ def fitted_crossover(plant, model, theta, *, loop: str = "target",
     """
     from hoid.models.loop import open_loop_disturbance, open_loop_target
 
-    if loop not in ("target", "disturbance"):
-        raise ParameterError(f"loop={loop!r} is not allowed; choose 'target' or 'disturbance'")
+    check_option("loop", loop, ("target", "disturbance"))
 
     def H(w):
         ce, ox = plant.freqresp(w), model.H_ox(w, theta)

@@ -9,12 +9,11 @@ windows and the noise ratio reached against the one requested.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 
 import numpy as np
 
-from hoid.errors import HoidError, error_line, exit_status
+from hoid.errors import cli_main
 from hoid.models.operator import PreviewModel
 from hoid.models.remnant import RemnantSpec
 from hoid.protocol import load_protocol
@@ -50,6 +49,10 @@ def summarise(protocol_name: str, seed: int = 0) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    return cli_main("hoid demo", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hoid demo", description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog=epilog("python -m hoid demo --protocol bentinck2020",
                                                "python -m hoid demo --protocol my_protocol.toml --seed 3"))
@@ -57,11 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="remnant seed")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    try:
-        rows = summarise(args.protocol, args.seed)
-    except (HoidError, OSError, MemoryError) as exc:
-        print(f"hoid demo: error: {error_line(exc)}", file=sys.stderr)
-        return exit_status(exc)
+    rows = summarise(args.protocol, args.seed)
     print(f"Virtual operator on protocol {args.protocol!r} (one run per target realisation)")
     print(f"{'condition':10s} {'plant':8s} {'runs':>4s} {'var_e [in^2]':>13s} {'var_u':>10s} "
           f"{'NR requested':>13s} {'NR reached':>11s}")

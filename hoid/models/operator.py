@@ -343,9 +343,7 @@ def model_for_plant(plant_kind: str, preview_time: float | None = None,
     ``display`` defaults to ``"preview"`` for ``preview_time > 0`` and ``"pursuit"`` for
     ``preview_time == 0``.
     """
-    if plant_kind not in _EQ_NAMES:
-        raise ParameterError(f"no standard operator equalisation for plant kind {plant_kind!r}; "
-                             "choose one of gain, SI, DI")
+    check_option("plant_kind", plant_kind, _EQ_NAMES)
     if display is None:
         display = "pursuit" if preview_time is not None and preview_time == 0 else "preview"
     return PreviewModel(plant_kind, display)

@@ -11,7 +11,7 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 
-from hoid.errors import ParameterError
+from hoid.errors import ParameterError, check_option
 from hoid.models.statespace import DiscreteStateSpace, foh, tf_to_ss, zoh
 
 __all__ = [
@@ -74,8 +74,7 @@ class ControlledElement:
                 "denominator degree")
         if not all(np.isfinite(num)) or not all(np.isfinite(den)):
             raise ParameterError(f"plant coefficients must be finite, got num={num!r}, den={den!r}")
-        if self.kind not in PLANT_KINDS:
-            raise ParameterError(f"plant kind={self.kind!r} is not allowed; choose one of {PLANT_KINDS}")
+        check_option("plant kind", self.kind, PLANT_KINDS)
         object.__setattr__(self, "num", num)
         object.__setattr__(self, "den", den)
 

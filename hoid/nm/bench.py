@@ -146,7 +146,13 @@ def run_bench(methods=("U2_td",), plant: str = "DI", starts: int = 100, seed: in
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hoid.errors import HoidError
+    from hoid.errors import cli_main
+
+    return cli_main("hoid bench nm", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
+    from hoid.errors import check_option
     from hoid.nm.methods import METHODS
 
     p = argparse.ArgumentParser(prog="python -m hoid bench nm", description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -166,17 +172,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print one JSON object")
     a = p.parse_args(argv)
     methods = tuple(METHODS) if a.methods == "all" else tuple(s.strip() for s in a.methods.split(","))
-    bad = [m for m in methods if m not in METHODS]
-    if bad:
-        print(f"hoid bench nm: unknown method(s) {', '.join(bad)}; valid: {', '.join(METHODS)}",
-              file=sys.stderr)
-        return 2
-    try:
-        res = run_bench(methods, a.plant, a.starts, a.seed, a.repeats, a.realisations, a.noise_ratio,
-                        a.threads, progress=None if a.json else (lambda s: print(s, flush=True)))
-    except HoidError as exc:
-        print(f"hoid bench nm: error: {exc}", file=sys.stderr)
-        return 2
+    for m in methods:
+        check_option("--methods", m, METHODS)
+    res = run_bench(methods, a.plant, a.starts, a.seed, a.repeats, a.realisations, a.noise_ratio,
+                    a.threads, progress=None if a.json else (lambda s: print(s, flush=True)))
     if a.json:
         print(json.dumps(res))
         return 0

@@ -14,7 +14,7 @@ import argparse
 import json
 import sys
 
-from hoid.errors import HoidError, error_line, exit_status
+from hoid.errors import HoidError, cli_main
 from hoid.exitcodes import epilog
 
 __all__ = ["main", "build_parser"]
@@ -66,34 +66,34 @@ def _format(res) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        from hoid.freqdata import read_parquet
-        from hoid.identify.registry import get_method
-        from hoid.nm.methods import METHODS
+    return cli_main("hoid identify", lambda: _identify(args))
 
-        data = read_parquet(args.data)
-        if args.methods.strip() == "all":
-            names = [m for m in METHODS if get_method(m).not_applicable(data) is None]
+
+def _identify(args) -> int:
+    from hoid.freqdata import read_parquet
+    from hoid.identify.registry import get_method
+    from hoid.nm.methods import METHODS
+
+    data = read_parquet(args.data)
+    if args.methods.strip() == "all":
+        names = [m for m in METHODS if get_method(m).not_applicable(data) is None]
+    else:
+        names = [m.strip() for m in args.methods.split(",") if m.strip()]
+        if not names:
+            raise HoidError("--methods is empty; give method names or 'all'")
+    fns = [(n, get_method(n)) for n in names]  # unknown names fail here, listing valid ones
+    results = []
+    for name, fn in fns:
+        if name in METHODS:
+            r = fn(data, starts=args.starts, seed=args.seed, implementation=args.implementation,
+                   weights=args.weights, omega_max=args.omega_max,
+                   interpolation=args.interpolation, polish=args.polish,
+                   threads=args.threads)
         else:
-            names = [m.strip() for m in args.methods.split(",") if m.strip()]
-            if not names:
-                raise HoidError("--methods is empty; give method names or 'all'")
-        fns = [(n, get_method(n)) for n in names]  # unknown names fail here, listing valid ones
-        results = []
-        for name, fn in fns:
-            if name in METHODS:
-                r = fn(data, starts=args.starts, seed=args.seed, implementation=args.implementation,
-                       weights=args.weights, omega_max=args.omega_max,
-                       interpolation=args.interpolation, polish=args.polish,
-                       threads=args.threads)
-            else:
-                r = fn(data)
-            results.append(r)
-            if not args.json:
-                print(_format(r))
-    except (HoidError, OSError, MemoryError) as exc:
-        print(f"hoid identify: error: {error_line(exc)}", file=sys.stderr)
-        return exit_status(exc)
+            r = fn(data)
+        results.append(r)
+        if not args.json:
+            print(_format(r))
     if args.json:
         print(json.dumps({"data": str(args.data), "results": [r.to_dict() for r in results]}))
     return 0

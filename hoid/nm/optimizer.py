@@ -52,7 +52,7 @@ from typing import Callable, Literal, Sequence
 import numpy as np
 from scipy.optimize import minimize
 
-from hoid.errors import ParameterError
+from hoid.errors import ParameterError, check_option
 
 __all__ = [
     "BoxTransform",
@@ -359,11 +359,8 @@ def multistart_nm(cost: BatchCost, lower: Sequence[float], upper: Sequence[float
     -------
     MultiStartResult
     """
-    if engine not in ("auto", "batch", "compiled"):
-        raise ParameterError(f"engine={engine!r} is not allowed; choose 'auto', 'batch' or 'compiled'")
-    if implementation not in ("fast", "reference"):
-        raise ParameterError(
-            f"implementation={implementation!r} is not allowed; choose 'fast' or 'reference'")
+    check_option("engine", engine, ("auto", "batch", "compiled"))
+    check_option("implementation", implementation, ("fast", "reference"))
     tr = BoxTransform(lower, upper, names)
     n = tr.n
     if x0 is not None:

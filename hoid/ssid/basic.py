@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from hoid.errors import DataError, ParameterError
+from hoid.errors import DataError, ParameterError, check_option
 
 __all__ = ["ETStructure", "BasicResult", "basic_ssid", "example_structure", "example_pool",
            "zhang_hoagg_noise", "example_data", "BETA_TRUE", "PHI_TRUE"]
@@ -383,7 +383,7 @@ def zhang_hoagg_noise(i: int | np.ndarray, *, seed: int = 0, mode: str = "fft"):
     elif mode == "analytic":
         wr = wy = np.full(20, np.sqrt(42.0), dtype=complex)
     else:
-        raise ParameterError(f"noise mode={mode!r}; choose 'fft' or 'analytic'")
+        check_option("noise mode", mode, ("fft", "analytic"))
     return scale * wr[None, :], scale * wy[None, :]
 
 

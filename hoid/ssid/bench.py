@@ -177,6 +177,12 @@ def run_bench(plant_kind: str = "DI", density: int | None = None, *, noise: floa
 
 
 def main(argv: list[str] | None = None) -> int:
+    from hoid.errors import cli_main
+
+    return cli_main("hoid bench ssid", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hoid bench ssid",
                                  description="SSID pool-search benchmark (default: full Paper II pool)",
                                  formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -7,7 +7,7 @@ import argparse
 import json
 import sys
 
-from hoid.errors import HoidError, error_line, exit_status
+from hoid.errors import cli_main
 from hoid.exitcodes import epilog
 
 __all__ = ["main", "build_parser"]
@@ -41,32 +41,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    return cli_main("hoid ssid", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
+    from hoid.freqdata import read_parquet
+    from hoid.ssid.method import ssid
+    from hoid.ssid.pool import CandidatePool
+
+    data = read_parquet(args.data)
+    pool = CandidatePool.from_file(args.pool) if args.pool else None
+    client = cluster = None
+    if args.workers:
+        from hoid.parallel import connect
+
+        client, cluster = connect(n_workers=args.workers, dashboard=args.dashboard)
+        if args.dashboard:
+            print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
     try:
-        from hoid.freqdata import read_parquet
-        from hoid.ssid.method import ssid
-        from hoid.ssid.pool import CandidatePool
-
-        data = read_parquet(args.data)
-        pool = CandidatePool.from_file(args.pool) if args.pool else None
-        client = cluster = None
-        if args.workers:
-            from hoid.parallel import connect
-
-            client, cluster = connect(n_workers=args.workers, dashboard=args.dashboard)
-            if args.dashboard:
-                print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
-        try:
-            res = ssid(data, pool=pool, density=args.density, display=args.display,
-                       phase_margin_deg=args.phase_margin, alpha_positive=args.alpha_positive,
-                       dtype=args.dtype, k_best=args.k_best, client=client)
-        finally:
-            if client is not None:
-                client.close()
-                cluster.close()
-    except (HoidError, OSError, MemoryError) as exc:
-        print(f"hoid ssid: error: {error_line(exc)}", file=sys.stderr)
-        return exit_status(exc)
+        res = ssid(data, pool=pool, density=args.density, display=args.display,
+                   phase_margin_deg=args.phase_margin, alpha_positive=args.alpha_positive,
+                   dtype=args.dtype, k_best=args.k_best, client=client)
+    finally:
+        if client is not None:
+            client.close()
+            cluster.close()
     if args.json:
         print(json.dumps(res.to_dict()))
         return 0

@@ -97,8 +97,7 @@ def build_tables(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 
                         f"{omega.shape} and {H.shape}")
     if not (np.all(np.isfinite(omega)) and np.all(omega > 0) and np.all(np.isfinite(H))):
         raise DataError("SSID frequency data must be finite with omega > 0 rad/s")
-    if dtype not in ("float32", "float64"):
-        raise ParameterError(f"dtype={dtype!r}; choose 'float32' or 'float64'")
+    check_option("dtype", dtype, ("float32", "float64"))
     if not (phase_margin >= 0 and math.isfinite(phase_margin)):
         raise ParameterError(f"phase_margin={phase_margin!r} must be finite and >= 0 (rad)")
     r, K = plant_order(plant)

@@ -41,7 +41,7 @@ import math
 import numba as nb
 import numpy as np
 
-from hoid.errors import ParameterError
+from hoid.errors import ParameterError, check_option
 
 __all__ = ["KIND_CODE", "plant_order", "crossovers", "closed_loop_stable", "stability_margins"]
 
@@ -290,8 +290,7 @@ def closed_loop_stable(plant, plant_kind: str, params, *, phase_margin: float = 
     -------
     ndarray of bool, the broadcast shape.
     """
-    if plant_kind not in KIND_CODE:
-        raise ParameterError(f"plant_kind={plant_kind!r}; choose one of {tuple(KIND_CODE)}")
+    check_option("plant_kind", plant_kind, KIND_CODE)
     if phase_margin < 0 or not math.isfinite(phase_margin):
         raise ParameterError(f"phase_margin={phase_margin!r} must be finite and >= 0 (rad)")
     r, K = plant_order(plant)

@@ -17,7 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hoid.errors import HoidError, ParameterError, error_line, exit_status
+from hoid.errors import HoidError, ParameterError, cli_main
 from hoid.exitcodes import epilog, ExitCode
 
 __all__ = ["main", "build_parser"]
@@ -81,6 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    return cli_main("hoid study", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
     from hoid.identify.registry import available_methods
     from hoid.studies.figures import make_figures
     from hoid.studies.report import write_findings
@@ -91,48 +95,44 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.study == "forcing":
         return _forcing_main(args, argv)
-    try:
-        spec = build_study(args.study, quick=args.quick, seed=args.seed, realisations=args.realisations,
-                           plants=args.plants, noise_ratios=args.noise_ratios, methods=args.methods,
-                           densities=args.densities, ssid_density=args.ssid_density,
-                           nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
-                           n_targets=args.n_targets, polish=args.polish, protocol=args.protocol,
-                           forcing=args.forcing, disturbance_scaling=args.disturbance_scaling,
-                           remnant=args.remnant)
-        have = set(available_methods())
-        missing = sorted({v.method for v in spec.variants} - have)
-        if missing and not args.report_only:
-            raise ParameterError(f"methods {', '.join(missing)} are not available in this build "
-                            f"(registered: {', '.join(sorted(have)) or 'none'}); pass --methods without them")
-        out = Path(args.out or f"study-{args.study}{'-quick' if args.quick else ''}")
-        if args.report_only:
-            results = load_results(out)
-            if results.empty:
-                raise HoidError(f"{out}: no finished tasks to report")
-        else:
-            rep = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, processes=not args.no_processes,
-                            progress=not args.quiet, warmup=not args.no_warmup,
-                            dashboard=args.dashboard)
-            results = rep.results
-            print(f"study {spec.name}: {rep.n_tasks} tasks, {rep.n_skipped} already done, {rep.n_run} run "
-                  f"({rep.n_simulations} simulated realisations), {rep.n_errors} errors, {rep.wall_time:.1f} s")
-        tabs = write_tables(results, out)
-        figs = make_figures(spec.name, results, out)
-        cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
-        write_findings(spec.name, tabs, out, command=cmd)
-        print(f"results: {out / 'results.parquet'}; tables: {out / 'summary.md'}; findings: {out / 'findings.md'}; figures: {len(figs)} in {out / 'figures'}")
-        ms = tabs["methods"]
-        if not ms.empty:
-            cols = ["plant", "noise_ratio", "method", "n", "mae_median", "mae_p97.5", "vaf_mean", "time_median"]
-            print(ms[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
-        errs = results[results["status"] != "ok"] if "status" in results else results.iloc[0:0]
-        if len(errs):
-            print(f"{len(errs)} tasks failed, e.g. {errs['key'].iloc[0]}: {errs['message'].iloc[0]}", file=sys.stderr)
-            return ExitCode.PARTIAL
-        return 0
-    except (HoidError, OSError, MemoryError) as exc:
-        print(f"hoid study: error: {error_line(exc)}", file=sys.stderr)
-        return exit_status(exc)
+    spec = build_study(args.study, quick=args.quick, seed=args.seed, realisations=args.realisations,
+                       plants=args.plants, noise_ratios=args.noise_ratios, methods=args.methods,
+                       densities=args.densities, ssid_density=args.ssid_density,
+                       nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
+                       n_targets=args.n_targets, polish=args.polish, protocol=args.protocol,
+                       forcing=args.forcing, disturbance_scaling=args.disturbance_scaling,
+                       remnant=args.remnant)
+    have = set(available_methods())
+    missing = sorted({v.method for v in spec.variants} - have)
+    if missing and not args.report_only:
+        raise ParameterError(f"methods {', '.join(missing)} are not available in this build "
+                        f"(registered: {', '.join(sorted(have)) or 'none'}); pass --methods without them")
+    out = Path(args.out or f"study-{args.study}{'-quick' if args.quick else ''}")
+    if args.report_only:
+        results = load_results(out)
+        if results.empty:
+            raise HoidError(f"{out}: no finished tasks to report")
+    else:
+        rep = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, processes=not args.no_processes,
+                        progress=not args.quiet, warmup=not args.no_warmup,
+                        dashboard=args.dashboard)
+        results = rep.results
+        print(f"study {spec.name}: {rep.n_tasks} tasks, {rep.n_skipped} already done, {rep.n_run} run "
+              f"({rep.n_simulations} simulated realisations), {rep.n_errors} errors, {rep.wall_time:.1f} s")
+    tabs = write_tables(results, out)
+    figs = make_figures(spec.name, results, out)
+    cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
+    write_findings(spec.name, tabs, out, command=cmd)
+    print(f"results: {out / 'results.parquet'}; tables: {out / 'summary.md'}; findings: {out / 'findings.md'}; figures: {len(figs)} in {out / 'figures'}")
+    ms = tabs["methods"]
+    if not ms.empty:
+        cols = ["plant", "noise_ratio", "method", "n", "mae_median", "mae_p97.5", "vaf_mean", "time_median"]
+        print(ms[cols].to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    errs = results[results["status"] != "ok"] if "status" in results else results.iloc[0:0]
+    if len(errs):
+        print(f"{len(errs)} tasks failed, e.g. {errs['key'].iloc[0]}: {errs['message'].iloc[0]}", file=sys.stderr)
+        return ExitCode.PARTIAL
+    return 0
 
 
 def _forcing_main(args, argv) -> int:
@@ -140,34 +140,30 @@ def _forcing_main(args, argv) -> int:
     from hoid.studies.forcing import forcing_specs, side_by_side, write_side_by_side
     from hoid.studies.runner import load_results, run_study
 
-    try:
-        kw = dict(quick=args.quick, seed=args.seed, realisations=args.realisations, plants=args.plants,
-                  methods=args.methods, ssid_density=args.ssid_density,
-                  nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
-                  n_targets=args.n_targets, remnant=args.remnant)
-        if args.noise_ratios is not None:
-            kw["noise_ratios"] = args.noise_ratios
-        specs = forcing_specs(forcing_sets=[args.forcing] if args.forcing else None or
-                              ("bentinck2020", "vanderel2016"),
-                              scalings=[args.disturbance_scaling] if args.disturbance_scaling else
-                              ("plant_input", "output_equivalent"), **kw)
-        out = Path(args.out or f"study-forcing{'-quick' if args.quick else ''}")
-        results = {}
-        for (f, sc), spec in specs.items():
-            sub = out / f"{f}__{sc}"
-            if not args.report_only:
-                rep = run_study(spec, sub, workers=args.workers, scheduler=args.scheduler,
-                                processes=not args.no_processes, progress=not args.quiet,
-                                warmup=not args.no_warmup)
-                print(f"forcing {f}, {sc}: {rep.n_tasks} tasks, {rep.n_run} run, {rep.n_errors} errors, "
-                      f"{rep.wall_time:.1f} s")
-            results[(f, sc)] = load_results(sub)
-        table = side_by_side(results)
-        cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
-        path = write_side_by_side(table, out, command=cmd)
-        print(table.to_string(float_format=lambda v: f"{v:.1f}"))
-        print(f"table: {path}")
-        return 0
-    except (HoidError, OSError, MemoryError) as exc:
-        print(f"hoid study: error: {error_line(exc)}", file=sys.stderr)
-        return exit_status(exc)
+    kw = dict(quick=args.quick, seed=args.seed, realisations=args.realisations, plants=args.plants,
+              methods=args.methods, ssid_density=args.ssid_density,
+              nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
+              n_targets=args.n_targets, remnant=args.remnant)
+    if args.noise_ratios is not None:
+        kw["noise_ratios"] = args.noise_ratios
+    specs = forcing_specs(forcing_sets=[args.forcing] if args.forcing else None or
+                          ("bentinck2020", "vanderel2016"),
+                          scalings=[args.disturbance_scaling] if args.disturbance_scaling else
+                          ("plant_input", "output_equivalent"), **kw)
+    out = Path(args.out or f"study-forcing{'-quick' if args.quick else ''}")
+    results = {}
+    for (f, sc), spec in specs.items():
+        sub = out / f"{f}__{sc}"
+        if not args.report_only:
+            rep = run_study(spec, sub, workers=args.workers, scheduler=args.scheduler,
+                            processes=not args.no_processes, progress=not args.quiet,
+                            warmup=not args.no_warmup)
+            print(f"forcing {f}, {sc}: {rep.n_tasks} tasks, {rep.n_run} run, {rep.n_errors} errors, "
+                  f"{rep.wall_time:.1f} s")
+        results[(f, sc)] = load_results(sub)
+    table = side_by_side(results)
+    cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
+    path = write_side_by_side(table, out, command=cmd)
+    print(table.to_string(float_format=lambda v: f"{v:.1f}"))
+    print(f"table: {path}")
+    return 0

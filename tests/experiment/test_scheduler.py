@@ -2,6 +2,8 @@
 
 import itertools
 
+import math
+
 import numpy as np
 import pytest
 from dataclasses import replace
@@ -39,8 +41,12 @@ def test_williams_orders_for_subjects_are_balanced(smoke_spec, n):
 
 def test_steady_rule_known_answers():
     rule = SteadyRule(window=5, tolerance=0.15, min_runs=6, max_runs=20)
-    flat = [1.0, 1.1, 0.9, 1.0, 1.05, 0.95]  # CV of the last 5 = 0.0791 (by hand)
-    assert rule.measures(flat)[0] == pytest.approx(np.std(flat[-5:], ddof=1) / np.mean(flat[-5:]))
+    flat = [1.0, 1.1, 0.9, 1.0, 1.05, 0.95]
+    # by hand, last 5 = 1.1, 0.9, 1.0, 1.05, 0.95: mean 1, squared deviations sum to 0.025,
+    # so CV = sqrt(0.025/4) = 0.0791; least-squares slope over i = -2..2 is
+    # (-0.2 + 0.1 + 0.05 - 0.1)/10 = -0.015 per run, a trend of 4 x 0.015/1 = 0.06
+    # (rounding only)
+    assert rule.measures(flat) == pytest.approx((math.sqrt(0.025 / 4), 0.06), rel=1e-12)
     assert rule.is_steady(flat, flat)
     assert not rule.is_steady(flat[:5], flat[:5])  # fewer than min_runs = 6 runs
     noisy_u = flat[:-1] + [1.6]  # last-5 CV = 0.2446 > 0.15

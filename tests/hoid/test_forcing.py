@@ -164,7 +164,17 @@ def test_bentinck2020_design_spec():
         assert np.allclose(s.amplitudes[6:], 0.1 * s.amplitudes[0], rtol=1e-14, atol=0)
         assert np.allclose(s.amplitudes[:6], s.amplitudes[0], rtol=1e-14, atol=0)
     cfs = [x.crest_factor() for x in f.targets]
-    # stored in full precision and recomputed by the same FFT: rounding only (measured 0)
+    # brute force: Σ A_k sin(ω_k t + φ_k) on a 0.5 ms grid over the base period (the peak
+    # low by < 1 − cos(ω_max·0.25 ms) ≈ 1e-5) over the exact σ = sqrt(Σ A_k²/2).  The
+    # FFT peak, at 32 samples per period of the highest sine, is low by at most
+    # 1 − cos(π/32) = 0.5 %, never high
+    tt = np.arange(0.0, f.base_period, 5e-4)
+    for x, cf in zip(f.targets, cfs):
+        peak = np.max(np.abs(np.sum(x.amplitudes[:, None] * np.sin(x.omega[:, None] * tt + x.phases[:, None]), axis=0)))
+        brute = peak / np.sqrt(np.sum(x.amplitudes ** 2) / 2)
+        assert brute * np.cos(np.pi / 32) <= cf <= brute * (1 + 1e-12)
+        assert cf == pytest.approx(brute, rel=5e-3)
+    # the stored values are these
     assert cfs == pytest.approx(f.meta["target_crest_factors"], rel=1e-13, abs=0)
     assert all(2.2 < c < 3.5 for c in cfs)    # moderate: inside the 5-95 % range of random phases
     # σ_t² = 1.61 cm², σ_d² = 0.26 cm² (App. 6.1.1) ↔ 0.5 and 0.2 inch, to print precision

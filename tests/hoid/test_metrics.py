@@ -110,7 +110,16 @@ def test_frequency_response_keeps_omega_and_values_together():
     # with 400 points over 2.5 decades (spacing 1.5 %): within 1e-4 relative / 0.01°
     assert m.omega_c == pytest.approx(K, rel=1e-4)
     assert m.phase_margin == pytest.approx(90.0 - np.degrees(K * tau), abs=0.01)
-    assert m == crossover(w, L.H)  # the one implementation
+    # an independent oracle on a rational loop: python-control's margin of
+    # K/(s (1 + 0.1 s)(1 + 0.05 s)) (ω_c 2.8557 rad/s, φ_m 65.936°); same grid, so the
+    # same interpolation bound (measured 4e-6 relative, 4e-4°)
+    import control  # a dev dependency (pyproject.toml)
+
+    sys3 = control.tf([K], [0.1 * 0.05, 0.1 + 0.05, 1.0, 0.0])
+    _, pm, _, wcp = control.margin(sys3)
+    m3 = FrequencyResponse.from_function(lambda w: sys3(1j * w), w, "L3").margins()
+    assert m3.omega_c == pytest.approx(wcp, rel=1e-4)
+    assert m3.phase_margin == pytest.approx(pm, abs=0.01)
     # series connection and selection keep the grid
     P = FrequencyResponse.from_function(lambda w: 1.0 / (1j * w), w, "P")
     LP = L.series(P)

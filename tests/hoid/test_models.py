@@ -168,15 +168,27 @@ def test_loop_identities():
 
 
 def test_di_crossover_depends_on_plant_gain():
-    # Seed README: with K_e = 0.33, T_Le = 1.27 the DI gain 5 gives a crossover near
-    # 2.5 rad/s and the gain 1.5 about 0.9 rad/s.  That is the compensatory (disturbance)
-    # open loop H_ox H_ce; by hand |0.33*5*(1 + 1.27j w)/w^2| = 1 at w ~ 2.3 rad/s and
-    # |0.33*1.5*(...)| = 1 at w ~ 0.87 rad/s.  The README gives one decimal: +-0.05 rad/s
-    # (measured 2.465 and 0.864; the grid step is 0.13 %).
+    # The compensatory (disturbance) open loop H_ox H_ce of the Paper II Table II DI
+    # operator (K_e = 0.33, T_Le = 1.27 s, NMS 7.4 rad/s, 0.13) on K/s^2.  Oracle:
+    # python-control's gain crossings of the rational loop K K_e (1 + T_Le s) w_n^2 /
+    # (s^2 (s^2 + 2 zeta w_n s + w_n^2)); the delay e^{-s tau_v} leaves |H_ol| unchanged.
+    import control  # a dev dependency (pyproject.toml)
+
     m = PreviewModel("DI")
+    p = DI_P2
     w = np.logspace(-1, 1.3, 4000)
-    for K, expected in ((5.0, 2.5), (1.5, 0.9)):
-        r = responses(double_integrator(K), m, DI_P2, w)
-        mag = np.abs(r.H_ol_d)
-        wc = w[np.argmax(mag < 1.0)]
-        assert wc == pytest.approx(expected, abs=0.05)
+    first = {}
+    for K in (5.0, 1.5):
+        wn2 = p["omega_nms"] ** 2
+        L = control.tf([K * p["K_e"] * p["T_Le"] * wn2, K * p["K_e"] * wn2],
+                       [1.0, 2 * p["zeta_nms"] * p["omega_nms"], wn2, 0.0, 0.0])
+        wgc = np.sort(np.atleast_1d(control.stability_margins(L, returnall=True)[4]))
+        first[K] = wgc[0]
+        # the model's loop has magnitude 1 at every crossing (rounding only)
+        at = np.abs(responses(double_integrator(K), m, p, wgc).H_ol_d)
+        np.testing.assert_allclose(at, 1.0, rtol=1e-9)
+        # and none below the first one
+        assert np.all(np.abs(responses(double_integrator(K), m, p, w[w < 0.999 * wgc[0]]).H_ol_d) > 1.0)
+    # the gain decides the crossover: about 2.46 rad/s with 5/s^2, 0.86 rad/s with 1.5/s^2
+    # (data/README.md, "Known inconsistencies"); values of the oracle to 1e-3 rad/s
+    assert first[5.0] == pytest.approx(2.4623, abs=1e-3) and first[1.5] == pytest.approx(0.8625, abs=1e-3)

@@ -44,7 +44,8 @@ def test_identify_text_and_all(parquet, capsys):
 
 def test_identify_errors(parquet, tmp_path, capsys):
     assert hoid_main(["identify", str(parquet), "--methods", "U7"]) == 2
-    assert "valid methods: CLDF_t" in capsys.readouterr().err
+    err = capsys.readouterr().err  # the registry lists the families in the order they loaded
+    assert "unknown identification method 'U7'; valid methods:" in err and "CLDF_t" in err
     assert hoid_main(["identify", str(tmp_path / "missing.parquet")]) == 3  # ExitCode.DATA
     assert "no such frequency-data file" in capsys.readouterr().err
     # a NaN written into the file is refused with the file named
