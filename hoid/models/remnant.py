@@ -1,31 +1,33 @@
-"""Remnant filter ``H_r = K_r/(1 + T_lr jω)`` (Paper I Eq. 1; Prelim. Eq. 7.2).
+"""Remnant of the virtual operator: noise ratio and the lag of its filter
+``H_r = K_r/(1 + T_lr jω)`` (Paper I Eq. 1; Prelim. Eq. 7.2).
 
 The remnant is low-pass filtered Gaussian white noise added to the plant output that
-the operator perceives.  Default lag time constants (Paper I Sec. IV-C, Paper II
+the operator perceives (the filter itself runs in :mod:`hoid.simulate`).  Default lag time constants (Paper I Sec. IV-C, Paper II
 Sec. IV-B3): 0.2 s for single-integrator plants, 12 s for double integrators.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Mapping
 
-import numpy as np
 
 from hoid.errors import ParameterError
 
-__all__ = ["RemnantSpec", "remnant_filter", "default_remnant_lag", "DEFAULT_T_LR"]
+__all__ = ["RemnantSpec", "default_remnant_lag", "DEFAULT_T_LR"]
 
-DEFAULT_T_LR: dict[str, float] = {"SI": 0.2, "DI": 12.0, "gain": 0.2, "tf": 0.2}
+#: remnant lag time constant T_lr per thesis plant, s (Paper I Sec. IV-C, Paper II
+#: Sec. IV-B3); a protocol must give T_lr for any other plant
+DEFAULT_T_LR: Mapping[str, float] = MappingProxyType({"SI": 0.2, "DI": 12.0})
+#: T_lr used by simulations of the other plants (gain, any transfer function), s: the
+#: SI value, a lag far above the crossover region
+_OTHER_T_LR = 0.2
 
 
 def default_remnant_lag(plant_kind: str) -> float:
     """Default remnant lag time constant T_lr (s) for a plant kind."""
-    return DEFAULT_T_LR.get(plant_kind, 0.2)
-
-
-def remnant_filter(omega, K_r: float = 1.0, T_lr: float = 0.2) -> np.ndarray:
-    """Frequency response ``K_r/(1 + T_lr jω)``; ``omega`` in rad/s."""
-    return K_r / (1.0 + T_lr * 1j * np.asarray(omega, dtype=float))
+    return DEFAULT_T_LR.get(plant_kind, _OTHER_T_LR)
 
 
 @dataclass(frozen=True)
