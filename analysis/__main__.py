@@ -130,7 +130,7 @@ def _cmd_run(a) -> int:
     from analysis.describing import closed_loop_dfs, open_loop_dfs
     from analysis.loading import load_run
     from analysis.remnant import variance_decomposition
-    from hoid.freqresp import FrequencyResponse
+    from hoid.frequency.response import FrequencyResponse
 
     run = load_run(a.file)
     fd = run.frequency_data()

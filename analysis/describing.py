@@ -5,7 +5,7 @@
   ``H_ol,d = −U/(U + F_d)`` (= ``H_ox·H_ce``) at ω_d.
 * Subsystem DFs ``H_ot``, ``H_ox`` at ω_t ∪ ω_d by the multi-loop Fourier-coefficient
   method (Prelim. Eqs. 2.1–2.4), computed by the suite's one implementation,
-  :func:`hoid.multiloop.multiloop_fc` (linear or polar interpolation; end points,
+  :func:`hoid.frequency.multiloop.multiloop_fc` (linear or polar interpolation; end points,
   which need extrapolation, are held constant and flagged).
 
 Option ``normalise`` (default True; measured in ``docs/analysis.md``): before the other
@@ -32,10 +32,10 @@ from typing import Literal
 import numpy as np
 
 from hoid.errors import DataError, check_option
-from hoid.freqdata import SETS, SIGNALS, FrequencyData
-from hoid.freqresp import FrequencyResponse
+from hoid.frequency.data import SETS, SIGNALS, FrequencyData
+from hoid.frequency.response import FrequencyResponse
 from hoid.metrics import df_spread, snr_weights
-from hoid.multiloop import multiloop_fc
+from hoid.frequency.multiloop import multiloop_fc
 
 __all__ = ["INTERPOLATIONS", "closed_loop_dfs", "open_loop_dfs",
            "single_run", "describing_functions", "DescribingFunctions"]
@@ -105,7 +105,7 @@ class DescribingFunctions:
     normalise: bool = True
 
     def response(self, name: str) -> FrequencyResponse:
-        """DF ``name`` of the run-averaged data as a :class:`~hoid.freqresp.FrequencyResponse`;
+        """DF ``name`` of the run-averaged data as a :class:`~hoid.frequency.response.FrequencyResponse`;
         ``"H_ot"``/``"H_ox"`` give the subsystem DF at ω_t ∪ ω_d, sorted by frequency."""
         if name in ("H_ot", "H_ox"):
             if f"{name}_t" not in self.values:

@@ -1,9 +1,9 @@
 """From run samples to frequency data: measurement window, Fourier coefficients and the
 phase-corrected run average.
 
-Pure functions on arrays; no file I/O.  The DFT is :mod:`hoid.spectral`'s (through
-:func:`hoid.freqdata.from_time_signals`) and the phase-corrected average is
-:func:`hoid.freqdata.average_runs`; this module chooses the window and the harmonic sets.
+Pure functions on arrays; no file I/O.  The DFT is :mod:`hoid.frequency.spectral`'s (through
+:func:`hoid.frequency.data.from_time_signals`) and the phase-corrected average is
+:func:`hoid.frequency.data.average_runs`; this module chooses the window and the harmonic sets.
 
 Definitions (Paper II Sec. IV-B5, Prelim. Sec. 7.1.3)
 -----------------------------------------------------
@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from hoid.errors import DataError
-from hoid.freqdata import SIGNALS, FrequencyData, average_runs, from_time_signals
+from hoid.frequency.data import SIGNALS, FrequencyData, average_runs, from_time_signals
 from hoid.models.plants import ControlledElement
 
 __all__ = ["SIGNALS", "measurement_window", "run_frequency_data", "average_condition",
@@ -109,7 +109,7 @@ def average_condition(runs: Sequence[FrequencyData], *,
                       meta: Mapping[str, Any] | None = None) -> FrequencyData:
     """Phase-corrected average of the measurement runs of one condition.
 
-    Thin wrapper of :func:`hoid.freqdata.average_runs` (which rotates each run at ω_t by
+    Thin wrapper of :func:`hoid.frequency.data.average_runs` (which rotates each run at ω_t by
     minus its target phase, measured from its own ``F_t``); kept here so analysis code
     has one entry point and so the rule is stated in this package's docs.
     """

@@ -1,7 +1,7 @@
 """Which runs may be averaged: the forcing they share, and run-quality records.
 
 Runs are averaged in the frequency domain after each run's target coefficients are
-rotated by minus its own target phase (:func:`hoid.freqdata.average_runs`); the
+rotated by minus its own target phase (:func:`hoid.frequency.data.average_runs`); the
 disturbance is not rotated.  That is only valid when the runs share their forcing:
 the same target harmonics and amplitudes (phases may differ: the rotation removes them)
 and the same disturbance — harmonics, amplitudes, phases and signs.  Runs whose

@@ -29,7 +29,7 @@ import numpy as np
 
 from experiment.runfile import read_manifest, read_run
 from hoid.errors import DataError
-from hoid.freqdata import FrequencyData
+from hoid.frequency.data import FrequencyData
 from hoid.models.plants import ControlledElement
 
 __all__ = [

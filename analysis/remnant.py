@@ -4,11 +4,11 @@ Prelim. Sec. 7.1.3), from frequency data with per-run coefficients.
 Definitions
 -----------
 * Variance carried by harmonic k of one run: ``P_k = |X_k|²/2`` (coefficient convention
-  of :mod:`hoid.spectral`: a sine of amplitude A has ``|X_k| = A``, variance ``A²/2``).
+  of :mod:`hoid.frequency.spectral`: a sine of amplitude A has ``|X_k| = A``, variance ``A²/2``).
   The one-sided PSD in signal²/(rad/s) is ``P_k/Δω`` with ``Δω = 2π/T``.
 * Variance of a run: ``σ² = Σ P_k`` over the target, disturbance and remnant harmonics
   held (DC excluded; up to Nyquist unless the data were limited by ``omega_max``).
-* Remnant at a forcing frequency: :func:`hoid.spectral.remnant_at`, interpolated
+* Remnant at a forcing frequency: :func:`hoid.frequency.spectral.remnant_at`, interpolated
   linearly in k between the nearest remnant harmonics below and above (van der El et
   al. 2019, as in App. 7.1), capped at the measured ``P_k`` so that no part is negative.
 * Decomposition: target ``Σ_{k_t}(P_k − P̂_n,k)``, disturbance ``Σ_{k_d}(P_k − P̂_n,k)``,
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoid.errors import DataError
-from hoid.freqdata import FrequencyData
-from hoid.spectral import remnant_at
+from hoid.frequency.data import FrequencyData
+from hoid.frequency.spectral import remnant_at
 
 __all__ = ["VarianceParts", "run_power", "variance_decomposition",
            "noise_ratio", "psd"]

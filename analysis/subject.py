@@ -3,7 +3,7 @@ crossover and the fits of every registered identification method; tables out.
 
 Entry points
 ------------
-* :func:`analyse_condition` — one condition's :class:`~hoid.freqdata.FrequencyData`
+* :func:`analyse_condition` — one condition's :class:`~hoid.frequency.data.FrequencyData`
   (from run files or straight from :mod:`hoid.simulate`).
 * :func:`analyse_subject` — a subject folder of run files (``DATA_DIR/<subject>``).
 * :func:`analysis.output.write_outputs` — tables (Parquet + CSV), frequency data and the HTML report,
@@ -36,7 +36,7 @@ from analysis.grouping import forcing_groups
 from analysis.loading import MeasurementRun, SubjectRuns, select_runs
 from analysis.remnant import VarianceParts, variance_decomposition
 from hoid.errors import DataError, HoidError
-from hoid.freqdata import FrequencyData
+from hoid.frequency.data import FrequencyData
 from hoid.identify import IdentificationResult, available_methods, get_method
 from hoid.metrics import NO_CROSSOVER, Crossover, fitted_crossover
 from hoid.models.operator import model_for_plant
@@ -139,7 +139,7 @@ def resolve_methods(methods: Sequence[str] | str | None) -> tuple[str, ...]:
 
 def _fit(fd_fit: FrequencyData, fd_full: FrequencyData, method: str,
          options: Mapping[str, Any], model=None) -> FitResult:
-    from hoid.nm.methods import vaf_of
+    from hoid.frequency.umethod import vaf_of
 
     t0 = time.perf_counter()
     m = get_method(method)

@@ -18,9 +18,9 @@ Models (:mod:`hoid.models`)
 Forcing functions (:mod:`hoid.forcing`, :mod:`hoid.signals`)
     ``Multisine``, ``ForcingSet``, ``load_forcing``, ``available_forcing``,
     ``design_multisine``.
-The one DFT (:mod:`hoid.spectral`)
+The one DFT (:mod:`hoid.frequency.spectral`)
     ``fourier_coefficients``.
-Frequency data (:mod:`hoid.freqdata`, :mod:`hoid.freqresp`)
+Frequency data (:mod:`hoid.frequency.data`, :mod:`hoid.frequency.response`)
     ``FrequencyData``, ``average_runs``, ``read_parquet``; ``FrequencyResponse``
     (a sampled H(jω) with its ``margins()``).
 Simulation (:mod:`hoid.simulate`)
@@ -58,11 +58,11 @@ _PUBLIC: dict[str, str] = {
     "load_forcing": "hoid.forcing",
     "available_forcing": "hoid.forcing",
     "design_multisine": "hoid.forcing",
-    "fourier_coefficients": "hoid.spectral",
-    "FrequencyData": "hoid.freqdata",
-    "average_runs": "hoid.freqdata",
-    "read_parquet": "hoid.freqdata",
-    "FrequencyResponse": "hoid.freqresp",
+    "fourier_coefficients": "hoid.frequency.spectral",
+    "FrequencyData": "hoid.frequency.data",
+    "average_runs": "hoid.frequency.data",
+    "read_parquet": "hoid.frequency.data",
+    "FrequencyResponse": "hoid.frequency.response",
     "simulate_frequency": "hoid.simulate",
     "simulate_time": "hoid.simulate",
     "simulate_runs": "hoid.simulate",

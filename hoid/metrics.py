@@ -267,11 +267,11 @@ def snr_weights(u_forced, k_forced, u_remnant, k_remnant) -> np.ndarray:
     -------
     ndarray (..., n)
         The remnant power at each forcing harmonic is that of
-        :func:`hoid.spectral.remnant_at` (capped at the measured power, as in the
+        :func:`hoid.frequency.spectral.remnant_at` (capped at the measured power, as in the
         variance decomposition), ρ is clipped to [0, 1] and 0 where u carries no power;
         all ones without remnant harmonics.
     """
-    from hoid.spectral import bin_power, remnant_at
+    from hoid.frequency.spectral import bin_power, remnant_at
 
     p = bin_power(np.asarray(u_forced))
     k_n = np.asarray(k_remnant)

@@ -135,9 +135,12 @@ def _load_families() -> None:
 
 
 def available_methods() -> tuple[str, ...]:
-    """Names of all registered methods, in registration order."""
+    """Names of all registered methods: family by family in the order of
+    :data:`FAMILY_MODULES`, each family's in its registration order (the same whichever
+    module was imported first)."""
     _load_families()
-    return tuple(_REGISTRY)
+    order = {"nelder-mead": 0, "ssid": 1}
+    return tuple(sorted(_REGISTRY, key=lambda n: order.get(_REGISTRY[n].family, len(order))))
 
 
 def get_method(name: str) -> Method:
@@ -153,5 +156,5 @@ def get_method(name: str) -> Method:
         return _REGISTRY[name]
     except KeyError:
         raise ParameterError(
-            f"unknown identification method {name!r}; valid methods: {', '.join(_REGISTRY) or '(none)'}"
+            f"unknown identification method {name!r}; valid methods: {', '.join(available_methods()) or '(none)'}"
         ) from None

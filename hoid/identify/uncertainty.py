@@ -37,7 +37,8 @@ import numpy as np
 
 from hoid.errors import DataError
 
-__all__ = ["AT_BOUND_FRACTION", "at_bound", "gauss_newton_stderr", "jackknife", "leave_one_out"]
+__all__ = ["AT_BOUND_FRACTION", "at_bound", "curvature_stderr", "gauss_newton_stderr", "jackknife",
+           "leave_one_out"]
 
 #: Fraction of a parameter's range within which an estimate counts as "at the bound".
 AT_BOUND_FRACTION = 0.01
@@ -129,7 +130,7 @@ def leave_one_out(data, i: int):
     ``data.per_run`` holds the (phase-corrected) coefficients of every run, so the
     leave-one-out average is their mean over the other runs.
     """
-    from hoid.freqdata import FrequencyData
+    from hoid.frequency.data import FrequencyData
 
     if data.per_run is None or data.n_runs < 2:
         raise DataError(f"the jackknife needs the per-run coefficients of >= 2 runs; these data "
@@ -166,3 +167,18 @@ def jackknife(method: str, data, **options):
     extra["gauss_newton_stderr"] = dict(full.stderr)
     return dataclasses.replace(full, stderr={k: float(v) for k, v in zip(names, se)},
                                uncertainty_method="jackknife", extra=extra)
+
+
+def curvature_stderr(cost, theta, spec) -> tuple[dict[str, float], int]:
+    """Gauss–Newton standard errors of a fit of ``cost`` at ``theta``
+    (:func:`hoid.identify.uncertainty.gauss_newton_stderr`): the weighted real and
+    imaginary residuals of the rows with non-zero weight are the observations."""
+    w = np.sqrt(cost.rows.weight)
+    use = w > 0
+
+    def res(th: np.ndarray) -> np.ndarray:
+        e = cost.residuals(th[None, :])[0][use] * w[use]
+        return np.concatenate([e.real, e.imag])
+
+    scale = np.asarray(spec.upper) - np.asarray(spec.lower)
+    return gauss_newton_stderr(res, theta, spec.names, scale)

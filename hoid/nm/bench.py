@@ -147,7 +147,7 @@ def run_bench(methods=("U2_td",), plant: str = "DI", starts: int = 100, seed: in
 
 def main(argv: list[str] | None = None) -> int:
     from hoid.errors import HoidError
-    from hoid.nm.methods import METHODS
+    from hoid.identify.rows import METHODS
 
     p = argparse.ArgumentParser(prog="python -m hoid bench nm", description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=epilog("python -m hoid bench nm --methods all",

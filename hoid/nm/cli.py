@@ -1,7 +1,7 @@
 """``python -m hoid identify DATA --methods NAMES|all [--starts N] [--seed S] [--json]``.
 
 Identifies the preview-model parameters from a frequency-data file (Parquet, written by
-:meth:`hoid.freqdata.FrequencyData.to_parquet`, e.g. by ``analysis``) with one or more
+:meth:`hoid.frequency.data.FrequencyData.to_parquet`, e.g. by ``analysis``) with one or more
 registered methods.  ``all`` means every Nelder–Mead method that suits the data (the
 ``*_td`` and ``*_n`` two-forcing methods are skipped for single-forcing data; naming one
 explicitly gives an error instead).  Other registered families (e.g. SSID) may be named
@@ -67,9 +67,9 @@ def _format(res) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from hoid.freqdata import read_parquet
+        from hoid.frequency.data import read_parquet
         from hoid.identify.registry import get_method
-        from hoid.nm.methods import METHODS
+        from hoid.identify.rows import METHODS
 
         data = read_parquet(args.data)
         if args.methods.strip() == "all":

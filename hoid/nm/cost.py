@@ -1,28 +1,10 @@
-"""Least-squares cost functions of the Nelder–Mead family (Paper II Eqs. 1–8).
-
-Every cost is a weighted sum over *rows*; each row is one frequency ``omega_k`` with one
-complex datum ``y_k`` and one residual kind:
-
-===========  ======================================================  ===============
-kind         residual ``eps_k(theta)``                              used by
-===========  ======================================================  ===============
-``U``        ``H_oe·(H_op·F_t − X) − U`` (``U_mod = H_ot F_t − H_ox X``, Eq. 8)  U1_*, U2_*
-``CLt``      ``H_ce H_op H_oe/(1 + H_ce H_oe) − X/F_t`` (Eq. 2)     CLDF_t, CLDF_td
-``CLd``      ``H_ce/(1 + H_ce H_oe) − X/F_d`` (Eq. 4)               CLDF_td
-``OLt``      ``H_op H_oe − H_ot^DF`` (Eq. 6)                        OLDF
-``OLx``      ``H_oe − H_ox^DF`` (Eq. 7)                             OLDF
-===========  ======================================================  ===============
-
-The cost is ``J(theta) = Σ_k W_k |eps_k|² / Σ_k W_k |y_k|²``.  The constant denominator
-(the weighted data energy) does not move the minimum of Eq. 1; it makes the cost
-dimensionless, so one absolute simplex tolerance suits every method and data unit, and
-``1 − J`` is a VAF-like fit quality for the U methods.
+"""The Nelder–Mead family's cost: the row cost of :mod:`hoid.identify.cost` with a
+compiled backend.
 
 Two backends evaluate the same formula for a batch of parameter vectors
 (``theta`` of shape (B, n_par)):
 
-* ``"numpy"`` — the foundation's model (:class:`hoid.models.operator.PreviewModel`
-  ``H_op``/``H_oe``), numpy ufuncs over (B, rows).
+* ``"numpy"`` — the operator model's own code (:class:`hoid.identify.cost.RowCost`).
 * ``"compiled"`` — a fused numba kernel (:mod:`hoid.nm._kernels`) that walks the rows once
   per parameter vector without temporaries and replaces most complex exponentials by a
   rotation recursion on the harmonic grid.  It agrees with the numpy backend to ~1e-12
@@ -31,82 +13,22 @@ Two backends evaluate the same formula for a batch of parameter vectors
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
-from hoid.errors import DataError, ParameterError
+from hoid.errors import ParameterError
+from hoid.identify.cost import CostRows, RowCost
 from hoid.models.operator import PreviewModel
 
-__all__ = ["KINDS", "CostRows", "Cost"]
+__all__ = ["Cost"]
 
-KINDS: tuple[str, ...] = ("U", "CLt", "CLd", "OLt", "OLx")
 _EQ = {"gain": 0, "SI": 1, "DI": 2}
 _DISP = {"preview": 0, "pursuit": 1, "compensatory": 2}
 _SLOTS = ("K_e", "T_Le", "T_le", "tau_v", "omega_nms", "zeta_nms", "K_f", "tau_f", "T_lf")
 
 
-@dataclass(frozen=True)
-class CostRows:
-    """The data rows of one cost function.
-
-    Attributes
-    ----------
-    kind : ndarray of int (K,)
-        Index into :data:`KINDS` per row.
-    omega : ndarray (K,)
-        rad/s.
-    y : ndarray complex (K,)
-        Datum per row (U, X/F_t, X/F_d, H_ot^DF or H_ox^DF).
-    a, b : ndarray complex (K,)
-        Row coefficients: ``U`` rows F_t and −X; ``CL*`` rows H_ce(jω) and 0;
-        ``OL*`` rows 0.
-    weight : ndarray (K,)
-        W_k ≥ 0.
-    harmonic : ndarray of int (K,) or None
-        Harmonic numbers when ``omega = harmonic·omega_base`` (enables the rotation
-        recursion of the compiled kernel).
-    omega_base : float
-        rad/s; 0 when ``harmonic`` is None.
-    """
-
-    kind: np.ndarray
-    omega: np.ndarray
-    y: np.ndarray
-    a: np.ndarray
-    b: np.ndarray
-    weight: np.ndarray
-    harmonic: np.ndarray | None = None
-    omega_base: float = 0.0
-
-    def __post_init__(self) -> None:
-        K = np.asarray(self.omega).shape
-        for name in ("kind", "y", "a", "b", "weight"):
-            if np.asarray(getattr(self, name)).shape != K:
-                raise DataError(f"cost rows: {name} has shape {np.shape(getattr(self, name))}, "
-                                f"omega has {K}; they must match")
-        if not K[0]:
-            raise DataError("cost rows: no frequencies to fit")
-        for name in ("omega", "y", "a", "b", "weight"):
-            v = np.asarray(getattr(self, name))
-            if not np.all(np.isfinite(v)):
-                i = int(np.flatnonzero(~np.isfinite(v))[0])
-                raise DataError(f"cost data {name}[{i}] = {v[i].item()!r} at omega={self.omega[i]:g} rad/s "
-                                "is not finite (NaN or inf); remove or repair that frequency")
-        if np.any(np.asarray(self.omega) <= 0):
-            raise DataError("cost rows: omega must be > 0 rad/s")
-        w = np.asarray(self.weight)
-        if np.any(w < 0) or not np.any(w > 0):
-            raise DataError("weights must be >= 0 with at least one > 0")
-
-    @property
-    def energy(self) -> float:
-        """Σ W |y|², the normalisation of the cost."""
-        return float(np.sum(self.weight * np.abs(self.y) ** 2))
-
-
-class Cost:
+class Cost(RowCost):
     """Batched cost ``J(theta)`` of one method on one data set.
 
     Parameters
@@ -123,14 +45,8 @@ class Cost:
                  backend: Literal["compiled", "numpy"] = "compiled") -> None:
         if backend not in ("compiled", "numpy"):
             raise ParameterError(f"backend={backend!r} is not allowed; choose 'compiled' or 'numpy'")
-        self.model, self.rows, self.backend = model, rows, backend
-        self.n_par = len(model.names)
-        en = rows.energy
-        if not en > 0:
-            raise DataError("cost data are all zero; nothing to fit")
-        self._inv_energy = 1.0 / en
-        kind = np.asarray(rows.kind)
-        self._sets = [(k, np.flatnonzero(kind == k)) for k in range(len(KINDS)) if np.any(kind == k)]
+        super().__init__(model, rows)
+        self.backend = backend
         self._slot = np.array([model.names.index(s) if s in model.names else -1 for s in _SLOTS],
                               dtype=np.int64)
         self._eq, self._disp = _EQ[model.equalisation], _DISP[model.display]
@@ -141,14 +57,9 @@ class Cost:
 
     def __call__(self, theta: np.ndarray) -> np.ndarray:
         """Cost of each parameter vector; ``theta`` (B, n_par) -> (B,)."""
-        theta = np.ascontiguousarray(np.atleast_2d(theta), dtype=float)
-        if theta.shape[-1] != self.n_par:
-            raise ParameterError(f"theta has {theta.shape[-1]} parameters; the model has "
-                                 f"{self.n_par} ({', '.join(self.model.names)})")
-        if self.backend == "compiled":
-            return self._kern.cost(theta, self._slot, self._eq, self._disp, self._prep) * self._inv_energy
-        e = self.residuals(theta)
-        return np.sum(self.rows.weight * (e.real ** 2 + e.imag ** 2), axis=-1) * self._inv_energy
+        if self.backend != "compiled":
+            return super().__call__(theta)
+        return self._kern.cost(self._theta(theta), self._slot, self._eq, self._disp, self._prep) * self._inv_energy
 
     def nm_runner(self, lower: np.ndarray, upper: np.ndarray, threads: int = 1):
         """A compiled per-start Nelder–Mead on this cost (compiled backend only), else None.
@@ -168,25 +79,3 @@ class Cost:
                              self._slot, self._eq, self._disp, *prep, float(xatol), float(fatol),
                              int(maxiter), threads=threads)
         return run
-
-    def residuals(self, theta: np.ndarray) -> np.ndarray:
-        """Complex residuals ``eps_k`` (B, K) with the numpy backend (the model's own code)."""
-        theta = np.atleast_2d(np.asarray(theta, dtype=float))
-        r = self.rows
-        Hoe = self.model.H_oe(r.omega, theta)
-        Hop = self.model.H_op(r.omega, theta)
-        Hop = np.broadcast_to(Hop, Hoe.shape)
-        e = np.empty(Hoe.shape, dtype=complex)
-        for k, ix in self._sets:
-            oe, op, a, b, y = Hoe[:, ix], Hop[:, ix], r.a[ix], r.b[ix], r.y[ix]
-            if KINDS[k] == "U":
-                e[:, ix] = oe * (op * a + b) - y
-            elif KINDS[k] == "CLt":
-                e[:, ix] = a * op * oe / (1.0 + a * oe) - y
-            elif KINDS[k] == "CLd":
-                e[:, ix] = a / (1.0 + a * oe) - y
-            elif KINDS[k] == "OLt":
-                e[:, ix] = op * oe - y
-            else:
-                e[:, ix] = oe - y
-        return e

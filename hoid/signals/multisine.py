@@ -1,7 +1,7 @@
 """The multisine signal type and its crest factor.
 
 Its Fourier coefficients come from the one DFT of the suite,
-:func:`hoid.spectral.fourier_coefficients`.
+:func:`hoid.frequency.spectral.fourier_coefficients`.
 
 A forcing function is a sum of sines at integer harmonics of a base period ``T``
 (Paper II Eq. 9, Prelim. Eq. 7.1)::

@@ -8,7 +8,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from hoid.errors import ParameterError
-from hoid.freqdata import SIGNALS, FrequencyData
+from hoid.frequency.data import SIGNALS, FrequencyData
 from hoid.models.loop import responses
 from hoid.models.plants import ControlledElement
 

@@ -10,11 +10,11 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from hoid.errors import ParameterError, check_option
-from hoid.freqdata import SIGNALS, FrequencyData, average_runs, from_time_signals
+from hoid.frequency.data import SIGNALS, FrequencyData, average_runs, from_time_signals
 from hoid.models.loop import responses
 from hoid.models.plants import ControlledElement
 from hoid.models.remnant import RemnantSpec
-from hoid.spectral import all_coefficients, remnant_power
+from hoid.frequency.spectral import all_coefficients, remnant_power
 from hoid.simulate._loop import _run_loop, _steady_inputs
 from hoid.simulate.frequency import _check_pair, _forcing_parts, _sines
 
@@ -131,7 +131,7 @@ def _forced_part(plant, model, theta, p, forcing_t, forcing_d, fs, os_, run_in, 
 
 def _capped_gain(K0: float, cf: np.ndarray, c1: np.ndarray, forcing_k, nr: float) -> float:
     """The remnant gain at which the analysis' estimate (remnant capped at each forcing
-    bin's power, :func:`hoid.spectral.remnant_at`) of ``u = u_f + K·u_1`` is ``nr``.
+    bin's power, :func:`hoid.frequency.spectral.remnant_at`) of ``u = u_f + K·u_1`` is ``nr``.
 
     ``K0`` solves the uncapped estimate exactly; the cap only lowers the estimate, where
     the remnant exceeds a weak forcing sine, so the answer is ``K0`` or a little above.

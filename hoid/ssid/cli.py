@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        from hoid.freqdata import read_parquet
+        from hoid.frequency.data import read_parquet
         from hoid.ssid.method import ssid
         from hoid.ssid.pool import CandidatePool
 

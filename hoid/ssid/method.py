@@ -170,14 +170,15 @@ def _with_uncertainty(data, res: IdentificationResult, display: str) -> Identifi
     the local information of the data, not the grid's resolution."""
     from hoid.identify.uncertainty import at_bound
     from hoid.models.operator import PreviewModel
-    from hoid.nm.cost import Cost
-    from hoid.nm.methods import build_rows, curvature_stderr
+    from hoid.identify.cost import RowCost
+    from hoid.identify.rows import build_rows
+    from hoid.identify.uncertainty import curvature_stderr
 
     lims = {k: (float(v[0]), float(v[1])) for k, v in res.extra["pool"]["grids"].items()}
     flags = at_bound(dict(res.params), lims)
     try:
         model = PreviewModel(_plant_kind(data.plant), display)
-        cost = Cost(model, build_rows("CLDF_t", data), "numpy")
+        cost = RowCost(model, build_rows("CLDF_t", data))
         spec = model.spec.with_bounds({k: v for k, v in lims.items() if k in model.names and v[0] < v[1]})
         se, dof = curvature_stderr(cost, model.vector(dict(res.params)), spec)
     except (HoidError, KeyError, ValueError):
@@ -189,11 +190,11 @@ def _with_uncertainty(data, res: IdentificationResult, display: str) -> Identifi
 
 def _vaf(data, res: IdentificationResult, display: str) -> float:
     """VAF of U (Paper II Eq. 15) with the same definition as the Nelder–Mead methods
-    (``hoid.nm.methods.vaf_of``, all frequencies up to the highest forcing frequency);
+    (``hoid.frequency.umethod.vaf_of``, all frequencies up to the highest forcing frequency);
     NaN when the data hold no U coefficients."""
     try:
         from hoid.models.operator import PreviewModel
-        from hoid.nm.methods import vaf_of
+        from hoid.frequency.umethod import vaf_of
     except ImportError:  # pragma: no cover - the NM family is part of the suite
         return float("nan")
     model = PreviewModel(_plant_kind(data.plant), display)

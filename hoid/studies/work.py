@@ -17,7 +17,7 @@ Scores of one fit (Paper II Sec. IV-B6, via :mod:`hoid.metrics`):
 
 DF spread (Eqs. 10–11): per run, the closed-loop DFs ``X/F_t`` at ω_t and ``X/F_d`` at
 ω_d, and the open-loop DFs ``H_ot``, ``H_ox`` of the multi-loop FC method
-(:func:`hoid.multiloop.multiloop_fc`) at the interpolated points of ω_t ∪ ω_d (the
+(:func:`hoid.frequency.multiloop.multiloop_fc`) at the interpolated points of ω_t ∪ ω_d (the
 outer, extrapolated points are left out, as OLDF gives them weight 0).  The weight
 ``ρ`` of a run at a frequency is ``1 − Ŝ_uu,n/S_uu``: the remnant power there
 (interpolated from the neighbouring remnant bins, as in the noise-ratio estimate)
@@ -173,14 +173,14 @@ def df_spread_row(data, targets) -> dict[str, float]:
     """Weighted DF spreads μ_σ (Eq. 11) of H_cl,t, H_cl,d, H_ot and H_ox over the runs.
 
     ``targets`` are the target multisines of the runs, in run order: the per-run
-    coefficients at ω_t of :func:`hoid.freqdata.average_runs` are rotated to phase zero,
+    coefficients at ω_t of :func:`hoid.frequency.data.average_runs` are rotated to phase zero,
     and each run is analysed with its own, unrotated coefficients (as a single run of
     an experiment would be), which matters for the interpolation of the multi-loop FC
     method.
     """
-    from hoid.freqdata import FrequencyData
+    from hoid.frequency.data import FrequencyData
     from hoid.metrics import df_spread, snr_weights
-    from hoid.multiloop import multiloop_fc
+    from hoid.frequency.multiloop import multiloop_fc
 
     n = data.n_runs
     if len(targets) != n:

@@ -8,7 +8,7 @@ import pytest
 
 from analysis.describing import describing_functions
 from hoid.errors import DataError
-from hoid.freqdata import average_runs
+from hoid.frequency.data import average_runs
 from hoid.models.loop import responses
 from hoid.simulate import simulate_time
 

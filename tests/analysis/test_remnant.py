@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from analysis.remnant import noise_ratio, psd, variance_decomposition
-from hoid.spectral import remnant_at
+from hoid.frequency.spectral import remnant_at
 from hoid.metrics import snr_weights
-from hoid.freqdata import SETS, SIGNALS, FrequencyData
+from hoid.frequency.data import SETS, SIGNALS, FrequencyData
 from hoid.models.plants import single_integrator
 from hoid.models.remnant import RemnantSpec
 from hoid.simulate import simulate_time

@@ -10,7 +10,7 @@ import pytest
 
 from hoid.errors import DataError, ParameterError
 from hoid.resources import forcing_dir
-from hoid.spectral import all_coefficients, bin_power, fourier_coefficients
+from hoid.frequency.spectral import all_coefficients, bin_power, fourier_coefficients
 from hoid.forcing import (ForcingSet, Multisine, amplitude_profile, available_forcing,
                           choose_phases, crest_factors, design_multisine, design_pair, forcing_from_mapping,
                           interleaved_harmonics, load_forcing)

@@ -100,7 +100,7 @@ def test_fitted_crossover_of_the_reference_loops():
 
 
 def test_frequency_response_keeps_omega_and_values_together():
-    from hoid.freqresp import FrequencyResponse
+    from hoid.frequency.response import FrequencyResponse
 
     w = np.geomspace(0.1, 30.0, 400)
     K, tau = 3.0, 0.25

@@ -7,7 +7,8 @@ import pytest
 
 from hoid.errors import DataError, ParameterError
 from hoid.models.operator import PreviewModel
-from hoid.nm.cost import KINDS, Cost, CostRows
+from hoid.identify.cost import KINDS, CostRows
+from hoid.nm.cost import Cost
 
 WB = 2 * np.pi / 120.0
 

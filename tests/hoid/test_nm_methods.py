@@ -6,8 +6,10 @@ import pytest
 from hoid.errors import DataError, ParameterError
 from hoid.identify import IdentificationResult, available_methods, get_method
 from hoid.metrics import mae
-from hoid.nm.cost import Cost, CostRows
-from hoid.nm.methods import METHODS, build_rows, identify
+from hoid.identify.cost import CostRows
+from hoid.identify.rows import METHODS, build_rows
+from hoid.nm.cost import Cost
+from hoid.nm.methods import identify
 from hoid.nm.optimizer import multistart_nm
 from hoid.nm.scenarios import noiseless_data, noisy_data, reference_case
 

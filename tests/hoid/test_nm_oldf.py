@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from hoid.errors import DataError, ParameterError
-from hoid.freqdata import FrequencyData
+from hoid.frequency.data import FrequencyData
 from hoid.models.plants import double_integrator
-from hoid.multiloop import interpolate_coefficients, multiloop_fc
+from hoid.frequency.multiloop import interpolate_coefficients, multiloop_fc
 from hoid.nm.scenarios import noiseless_data, reference_case
 
 T = 120.0

@@ -5,7 +5,7 @@ import pytest
 
 from hoid.errors import ParameterError
 from hoid.nm.cost import Cost
-from hoid.nm.methods import build_rows
+from hoid.identify.rows import build_rows
 from hoid.nm.optimizer import BoxTransform, draw_starts, multistart_nm, nelder_mead_batch
 from hoid.nm.scenarios import noiseless_data, reference_case
 

@@ -9,12 +9,13 @@ import statsmodels.api as sm
 from scipy import stats
 
 from hoid.errors import DataError
-from hoid.freqdata import FrequencyData
+from hoid.frequency.data import FrequencyData
 from hoid.identify.bounds import task_spec
 from hoid.identify.uncertainty import at_bound, gauss_newton_stderr, jackknife, leave_one_out
 from hoid.models.operator import PreviewModel
 from hoid.nm.cost import Cost
-from hoid.nm.methods import build_rows, identify
+from hoid.identify.rows import build_rows
+from hoid.nm.methods import identify
 from hoid.nm.optimizer import multistart_nm
 from hoid.nm.scenarios import noiseless_data, reference_case
 
@@ -153,7 +154,7 @@ def test_jackknife_over_runs(clean_di):
 
 def test_polar_interpolation_reaches_oldf(clean_di):
     # Known answer: OLDF's rows are the multi-loop FC DFs of the requested interpolation
-    from hoid.multiloop import multiloop_fc
+    from hoid.frequency.multiloop import multiloop_fc
 
     for ip in ("linear", "polar"):
         rows = build_rows("OLDF", clean_di, interpolation=ip)

@@ -100,7 +100,7 @@ def test_step_operator_obeys_the_operator_model(forcing):
     # Drive a ZOH plant with the step operator as the experiment does; at the sample
     # instants the logged u must satisfy U = H_ot F_t - H_ox X (tolerance 1e-2: the
     # first-order hold at 100 Hz ((w T)^2/12 ~ 1e-3 at 10 rad/s) plus the start from rest)
-    from hoid.freqdata import from_time_signals
+    from hoid.frequency.data import from_time_signals
 
     plant, model, th = CASES["SI"]
     fs = 100.0

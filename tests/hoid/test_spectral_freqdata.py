@@ -5,11 +5,11 @@ import pytest
 
 from hoid.errors import DataError
 from hoid.forcing import Multisine
-from hoid.freqdata import FrequencyData, average_runs, from_time_signals, read_parquet
+from hoid.frequency.data import FrequencyData, average_runs, from_time_signals, read_parquet
 from hoid.models import single_integrator
 from hoid.models.operator import PreviewModel
 from hoid.simulate import simulate_frequency
-from hoid.spectral import all_coefficients, fourier_coefficients, remnant_power
+from hoid.frequency.spectral import all_coefficients, fourier_coefficients, remnant_power
 
 T, FS = 40.0, 50.0
 

@@ -1,7 +1,7 @@
 """The frequency-data type that identification consumes.
 
 A :class:`FrequencyData` holds the Fourier coefficients (convention of
-:mod:`hoid.spectral`) of the signals ``f_t, f_d, u, x, e`` at three disjoint sets of
+:mod:`hoid.frequency.spectral`) of the signals ``f_t, f_d, u, x, e`` at three disjoint sets of
 harmonics of the base period ``T``:
 
 * ``"t"`` — the target frequencies ω_t,
@@ -30,7 +30,7 @@ import numpy as np
 
 from hoid.errors import DataError
 from hoid.models.plants import ControlledElement
-from hoid.spectral import all_coefficients
+from hoid.frequency.spectral import all_coefficients
 
 __all__ = ["SIGNALS", "SETS", "FrequencyData", "average_runs", "from_time_signals", "read_parquet"]
 

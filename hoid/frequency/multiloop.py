@@ -16,7 +16,7 @@ Points of one set that lie outside the frequency range of the other set need
 weight 0, as in van der El et al. (2016).  Their DF values are still returned (computed
 with the nearest coefficient held constant) for plotting.
 
-This is a pure function of a :class:`hoid.freqdata.FrequencyData`; ``analysis`` uses it
+This is a pure function of a :class:`hoid.frequency.data.FrequencyData`; ``analysis`` uses it
 too (one implementation in the suite).
 """
 
