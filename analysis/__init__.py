@@ -14,7 +14,7 @@ Run files (:mod:`analysis.loading`)
     ``load_run``, ``select_runs``, ``MeasurementRun``.
 One condition, one subject (:mod:`analysis.subject`)
     ``analyse_condition``, ``analyse_subject``, ``ConditionResult``, ``SubjectResult``.
-Describing functions and remnant (:mod:`analysis.describing`, :mod:`analysis.remnant`)
+Describing functions and remnant (:mod:`hoid.frequency.describing`, :mod:`analysis.remnant`)
     ``describing_functions``, ``variance_decomposition``, ``noise_ratio``.
 Outputs (:mod:`analysis.output`, :mod:`analysis.tables`)
     ``write_outputs``, ``subject_tables``.
@@ -36,7 +36,7 @@ _PUBLIC: dict[str, str] = {
     "analyse_subject": "analysis.subject",
     "ConditionResult": "analysis.subject",
     "SubjectResult": "analysis.subject",
-    "describing_functions": "analysis.describing",
+    "describing_functions": "hoid.frequency.describing",
     "variance_decomposition": "analysis.remnant",
     "noise_ratio": "analysis.remnant",
     "write_outputs": "analysis.output",

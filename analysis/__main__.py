@@ -125,20 +125,15 @@ def _options(a) -> dict:
 
 
 def _cmd_run(a) -> int:
-    import numpy as np
-
-    from analysis.describing import closed_loop_dfs, open_loop_dfs
     from analysis.loading import load_run
-    from analysis.remnant import variance_decomposition
-    from hoid.frequency.response import FrequencyResponse
+    from analysis.subject import analyse_condition
 
     run = load_run(a.file)
-    fd = run.frequency_data()
-    vu, ve = variance_decomposition(fd, "u"), variance_decomposition(fd, "e")
-    cl = closed_loop_dfs(fd)
-    ol = open_loop_dfs(fd)
-    m_t = FrequencyResponse(fd.omega_t, ol["H_ol_t"], "H_ol_t").margins()
-    m_d = FrequencyResponse(fd.omega_d, ol["H_ol_d"], "H_ol_d").margins() if "H_ol_d" in ol else None
+    # the subject pipeline on this one run, without fits
+    c = analyse_condition(run.frequency_data(), condition=run.condition, methods="none")
+    fd, vu, ve = c.data, c.var_u, c.var_e
+    m_t, m_d = c.margins_t, (c.margins_d if fd.has_disturbance else None)
+    H_cl_t = c.dfs.response("H_cl_t")
     info = {"file": str(run.path), "subject": run.subject, "condition": run.condition,
             "phase": run.meta["phase"], "status": run.status, "plant": run.plant.describe(),
             "disturbance": bool(fd.has_disturbance), "preview_time_s": run.preview_time,
@@ -146,8 +141,8 @@ def _cmd_run(a) -> int:
             "n_samples": len(run.signals["t"]),
             "var_e": ve.mean(), "var_u": vu.mean(), "noise_ratio": float(vu.remnant_ratio[0]),
             "target_crossover": m_t.as_dict(), "disturbance_crossover": m_d.as_dict() if m_d else None,
-            "H_cl_t": [{"omega": float(w), "magnitude": float(abs(h)),
-                        "phase_deg": float(np.degrees(np.angle(h)))} for w, h in zip(fd.omega_t, cl["H_cl_t"])]}
+            "H_cl_t": [{"omega": float(w), "magnitude": float(m), "phase_deg": float(p)}
+                       for w, m, p in zip(H_cl_t.omega, H_cl_t.magnitude, H_cl_t.phase_deg)]}
     if a.json:
         print(json.dumps(info, indent=1))
         return 0

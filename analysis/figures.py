@@ -69,11 +69,11 @@ def bode_panels(c: "ConditionResult") -> list[tuple[str, str, list[tuple[str, st
     """(name, title, [(DF key, frequency set)]) of the Bode panels of a condition."""
     d = c.dfs
     panels = [("H_cl_t", r"$H_{cl,t}=X/F_t$", [("H_cl_t", "t")])]
-    if "H_cl_d" in d.values:
+    if "H_cl_d" in d.responses:
         panels.append(("H_cl_d", r"$H_{cl,d}=X/F_d$", [("H_cl_d", "d")]))
-    if "H_ot_t" in d.values:
-        panels += [("H_ot", r"$H_{o_t}$ (multi-loop FC)", [("H_ot_t", "t"), ("H_ot_d", "d")]),
-                   ("H_ox", r"$H_{o_x}$ (multi-loop FC)", [("H_ox_t", "t"), ("H_ox_d", "d")])]
+    if "H_ot" in d.responses:
+        panels += [("H_ot", r"$H_{o_t}$ (multi-loop FC)", [("H_ot", "t"), ("H_ot", "d")]),
+                   ("H_ox", r"$H_{o_x}$ (multi-loop FC)", [("H_ox", "t"), ("H_ox", "d")])]
     return panels
 
 
@@ -107,11 +107,9 @@ def _bode(c: "ConditionResult", methods: list, dpi: int | None):
         am, ap = axes[0, j], axes[1, j]
         om_all, ph_all = [], []
         for key, where in sets:
-            H, om = d.values[key], d.omega[key]
-            ex = d.extrapolated.get(key, np.zeros(H.shape, bool))
+            om, H, ex, pr = d.at_set(key, where)
             om_all.append(om)
             ph_all.append((H, om))
-            pr = d.per_run.get(key)
             mk, col = _MEAS[where]
             if pr is not None and len(pr):
                 am.loglog(np.broadcast_to(om, pr.shape).ravel(), np.abs(pr).ravel(), ".", ms=3, color="0.6",
@@ -131,9 +129,8 @@ def _bode(c: "ConditionResult", methods: list, dpi: int | None):
         for (key, where), (H, om) in zip(sets, ph_all):
             ph = ph_c[start:start + om.size]
             start += om.size
-            ex = d.extrapolated.get(key, np.zeros(H.shape, bool))
+            _, _, ex, pr = d.at_set(key, where)
             mk, col = _MEAS[where]
-            pr = d.per_run.get(key)
             if pr is not None and len(pr):
                 ppr = np.degrees(np.angle(pr))
                 ppr = ppr + 360.0 * np.round((ph[None, :] - ppr) / 360.0)  # nearest turn to the mean

@@ -110,8 +110,7 @@ _SUMMARY_COLS = {
     "mcruer_t_omega_c": "McRuer ω<sub>c</sub>", "mcruer_t_phase_margin": "McRuer φ<sub>m</sub>",
 }
 _SPREAD_COLS = {"condition": "condition", "spread_H_cl_t": "H<sub>cl,t</sub>", "spread_H_cl_d": "H<sub>cl,d</sub>",
-                "spread_H_ot_t": "H<sub>ot</sub>(ω<sub>t</sub>)", "spread_H_ot_d": "H<sub>ot</sub>(ω<sub>d</sub>)",
-                "spread_H_ox_t": "H<sub>ox</sub>(ω<sub>t</sub>)", "spread_H_ox_d": "H<sub>ox</sub>(ω<sub>d</sub>)"}
+                "spread_H_ot": "H<sub>ot</sub>", "spread_H_ox": "H<sub>ox</sub>"}
 _SYMBOL = {"K_e": "K<sub>e*</sub>", "T_Le": "T<sub>L,e*</sub>", "T_le": "T<sub>l,e*</sub>", "tau_v": "τ<sub>v</sub>",
            "omega_nms": "ω<sub>nms</sub>", "zeta_nms": "ζ<sub>nms</sub>", "K_f": "K<sub>f</sub>",
            "tau_f": "τ<sub>f</sub>", "T_lf": "T<sub>l,f</sub>"}
@@ -183,8 +182,7 @@ _MCRUER_COLS = {
     "mcruer_d_omega_c": "ω<sub>c,d</sub> [rad/s]", "mcruer_d_phase_margin": "φ<sub>m,d</sub> [deg]",
 }
 _SPREAD_COLS = {"condition": "condition", "spread_H_cl_t": "H<sub>cl,t</sub> [-]", "spread_H_cl_d": "H<sub>cl,d</sub> [-]",
-                "spread_H_ot_t": "H<sub>ot</sub>(ω<sub>t</sub>) [-]", "spread_H_ot_d": "H<sub>ot</sub>(ω<sub>d</sub>) [-]",
-                "spread_H_ox_t": "H<sub>ox</sub>(ω<sub>t</sub>) [in/in]", "spread_H_ox_d": "H<sub>ox</sub>(ω<sub>d</sub>) [in/in]"}
+                "spread_H_ot": "H<sub>ot</sub> [-]", "spread_H_ox": "H<sub>ox</sub> [in/in]"}
 SYMBOL = {"K_e": "K<sub>e*</sub>", "T_Le": "T<sub>L,e*</sub>", "T_le": "T<sub>l,e*</sub>", "tau_v": "τ<sub>v</sub>",
           "omega_nms": "ω<sub>nms</sub>", "zeta_nms": "ζ<sub>nms</sub>", "K_f": "K<sub>f</sub>",
           "tau_f": "τ<sub>f</sub>", "T_lf": "T<sub>l,f</sub>"}

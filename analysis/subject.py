@@ -30,7 +30,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from analysis.crossover import forcing_bandwidth, forcing_spectrum, mcruer_prediction
-from analysis.describing import DescribingFunctions, describing_functions
+from hoid.frequency.describing import DescribingFunctions, describing_functions
 from analysis.fourier import average_condition
 from analysis.grouping import forcing_groups
 from analysis.loading import MeasurementRun, SubjectRuns, select_runs
@@ -196,7 +196,7 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
     method_options : mapping, optional
         Per-method keyword options (by method name), merged over :data:`DEFAULT_OPTIONS`.
     interpolation, normalise
-        Multi-loop FC settings (:func:`analysis.describing.open_loop_dfs`).
+        Multi-loop FC settings (:func:`hoid.frequency.describing.open_loop_dfs`).
     omega_max_fit : float, optional
         Highest remnant frequency given to the methods, rad/s (default: the highest
         forcing frequency, rounded up to a harmonic).
@@ -216,7 +216,7 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
     var_u = variance_decomposition(fd, "u")
     var_e = variance_decomposition(fd, "e")
     m_t = dfs.response("H_ol_t").margins()
-    m_d = dfs.response("H_ol_d").margins() if "H_ol_d" in dfs.values else NO_CROSSOVER
+    m_d = dfs.response("H_ol_d").margins() if "H_ol_d" in dfs.responses else NO_CROSSOVER
     w_i_t, w_i_d = _bandwidths(fd)
     kind = fd.plant.kind
     try:

@@ -87,10 +87,10 @@ def subject_tables(res: "SubjectResult") -> dict[str, pd.DataFrame]:
                 r[f"fit_{tag}_omega_c"] = m.omega_c if m else np.nan
                 r[f"fit_{tag}_phase_margin"] = m.phase_margin if m else np.nan
             fits.append(r)
-        for n, H in c.dfs.values.items():
-            sig = c.dfs.sigma.get(n, np.full(H.shape, np.nan))
-            ex = c.dfs.extrapolated.get(n, np.zeros(H.shape, bool))
-            for w, h, s, e in zip(c.dfs.omega[n], H, sig, ex):
+        for n, resp in c.dfs.responses.items():
+            sig = c.dfs.sigma_at(n)
+            ex = c.dfs.extrapolated if n in ("H_ot", "H_ox") else np.zeros(len(resp), bool)
+            for w, h, s, e in zip(resp.omega, resp.H, sig, ex):
                 dfs.append({"subject": res.subject, "condition": c.condition, "df": n,
                             "omega": float(w), "re": float(h.real), "im": float(h.imag),
                             "magnitude": float(abs(h)), "phase_deg": float(np.degrees(np.angle(h))),

@@ -15,13 +15,11 @@ Scores of one fit (Paper II Sec. IV-B6, via :mod:`hoid.metrics`):
   (the same frequencies for every method of a data kind; ``vaf_method`` is what the
   method itself reports).
 
-DF spread (Eqs. 10–11): per run, the closed-loop DFs ``X/F_t`` at ω_t and ``X/F_d`` at
-ω_d, and the open-loop DFs ``H_ot``, ``H_ox`` of the multi-loop FC method
-(:func:`hoid.frequency.multiloop.multiloop_fc`) at the interpolated points of ω_t ∪ ω_d (the
-outer, extrapolated points are left out, as OLDF gives them weight 0).  The weight
-``ρ`` of a run at a frequency is ``1 − Ŝ_uu,n/S_uu``: the remnant power there
-(interpolated from the neighbouring remnant bins, as in the noise-ratio estimate)
-over the total power of U, clipped to [0, 1].
+DF spread (Eqs. 10–11): the suite's one definition,
+:func:`hoid.frequency.describing.describing_functions` (closed-loop DFs at ω_t and ω_d;
+``H_ot``, ``H_ox`` of the multi-loop FC method at the interpolated points of ω_t ∪ ω_d,
+the outer, extrapolated points left out; weights ``ρ = 1 − Ŝ_uu,n/S_uu`` per run and
+frequency), the same numbers a subject report gives on the same data.
 """
 
 from __future__ import annotations
@@ -133,8 +131,10 @@ def _base_row(task: Task, spec: StudySpec) -> dict[str, Any]:
 
 
 def score_fit(cell: Cell, data, forcing, params: dict[str, float]) -> dict[str, float]:
-    """MAE, ε_OL, ε_CL and VAF of one parameter estimate (see the module docstring)."""
-    from hoid.metrics import eps_cl, eps_ol, mae, vaf
+    """MAE, ε_OL, ε_CL and VAF of one parameter estimate (see the module docstring); the
+    VAF is the suite's one VAF of ``U_mod`` (:func:`hoid.frequency.umethod.vaf_of`)."""
+    from hoid.frequency.umethod import vaf_of
+    from hoid.metrics import eps_cl, eps_ol, mae
     from hoid.models.loop import closed_loop_target
 
     model = _model(cell)
@@ -151,71 +151,19 @@ def score_fit(cell: Cell, data, forcing, params: dict[str, float]) -> dict[str, 
         Hce = _plant(cell).freqresp(w_t)
         out["eps_cl"] = eps_cl(closed_loop_target(Hce, model.H_ot(w_t, est), model.H_ox(w_t, est)),
                                closed_loop_target(Hce, model.H_ot(w_t, true), model.H_ox(w_t, true)))
-        sets = ["t"] + (["d"] if data.has_disturbance else [])
-        w_max = max(float(np.max(data.omega(s))) for s in sets)
-        om, U, Ft, X = [], [], [], []
-        for s in sets + ["n"]:
-            w = np.asarray(data.omega(s), float)
-            keep = w <= w_max
-            om.append(w[keep])
-            U.append(np.asarray(data.coef("u", s))[keep])
-            Ft.append(np.asarray(data.coef("f_t", s))[keep])
-            X.append(np.asarray(data.coef("x", s))[keep])
-        om, U, Ft, X = (np.concatenate(v) for v in (om, U, Ft, X))
-        Umod = model.H_ot(om, est) * Ft - model.H_ox(om, est) * X
-        out["vaf"] = vaf(U, Umod)
+        out["vaf"] = vaf_of(data, model, est, frequencies="all")
     else:
         out.update(eps_ol=float("nan"), eps_cl=float("nan"), vaf=float("nan"))
     return out
 
 
-def df_spread_row(data, targets) -> dict[str, float]:
-    """Weighted DF spreads μ_σ (Eq. 11) of H_cl,t, H_cl,d, H_ot and H_ox over the runs.
+def df_spread_row(data) -> dict[str, float]:
+    """Weighted DF spreads μ_σ (Eq. 11) of H_cl,t, H_cl,d, H_ot and H_ox over the runs:
+    the suite's one definition (:mod:`hoid.frequency.describing`), as in a subject report."""
+    from hoid.frequency.describing import describing_functions
 
-    ``targets`` are the target multisines of the runs, in run order: the per-run
-    coefficients at ω_t of :func:`hoid.frequency.data.average_runs` are rotated to phase zero,
-    and each run is analysed with its own, unrotated coefficients (as a single run of
-    an experiment would be), which matters for the interpolation of the multi-loop FC
-    method.
-    """
-    from hoid.frequency.data import FrequencyData
-    from hoid.metrics import df_spread, snr_weights
-    from hoid.frequency.multiloop import multiloop_fc
-
-    n = data.n_runs
-    if len(targets) != n:
-        from hoid.errors import DataError
-
-        raise DataError(f"DF spread: {len(targets)} target signals for {n} runs")
-    pr = {s: dict(v) for s, v in data.per_run.items()}
-    k_t = np.asarray(data.k["t"])
-    unrot = np.stack([np.exp(1j * np.asarray(ft.phases, float)) for ft in targets])
-    if not all(np.array_equal(np.asarray(ft.harmonics), k_t) for ft in targets):
-        from hoid.errors import DataError
-
-        raise DataError("DF spread: the target signals' harmonics differ from the data's omega_t")
-    pr["t"] = {sig: v * unrot for sig, v in pr["t"].items()}
-    k_d, k_n = (np.asarray(data.k[s]) for s in ("d", "n"))
-    H_t = pr["t"]["x"] / pr["t"]["f_t"]
-    H_d = pr["d"]["x"] / pr["d"]["f_d"]
-    rho_t = snr_weights(pr["t"]["u"][:n], k_t, pr["n"]["u"][:n], k_n)
-    rho_d = snr_weights(pr["d"]["u"][:n], k_d, pr["n"]["u"][:n], k_n)
-    Hot, Hox, rho_ol = [], [], []
-    inside = None
-    order = np.argsort(np.concatenate([data.omega_t, data.omega_d]), kind="stable")
-    for i in range(n):
-        single = FrequencyData({"t": k_t, "d": k_d},
-                               {s: {sig: pr[s][sig][i] for sig in pr[s]} for s in ("t", "d")},
-                               data.base_period, data.plant, data.preview_time)
-        _, ot, ox, wk = multiloop_fc(single)
-        Hot.append(ot)
-        Hox.append(ox)
-        rho_ol.append(np.concatenate([rho_t[i], rho_d[i]])[order])
-        inside = wk > 0
-    Hot, Hox, rho_ol = np.stack(Hot), np.stack(Hox), np.stack(rho_ol)
-    return {"sigma_cl_t": df_spread(H_t, rho_t)[1], "sigma_cl_d": df_spread(H_d, rho_d)[1],
-            "sigma_ot": df_spread(Hot[:, inside], rho_ol[:, inside])[1],
-            "sigma_ox": df_spread(Hox[:, inside], rho_ol[:, inside])[1]}
+    s = describing_functions(data).spread
+    return {"sigma_cl_t": s["H_cl_t"], "sigma_cl_d": s["H_cl_d"], "sigma_ot": s["H_ot"], "sigma_ox": s["H_ox"]}
 
 
 def run_task(spec: StudySpec, task: Task, data) -> dict[str, Any]:
@@ -230,8 +178,7 @@ def run_task(spec: StudySpec, task: Task, data) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         if task.variant.method == DF_SPREAD:
-            fs = _forcing(spec.forcing)
-            row.update(df_spread_row(data, fs.targets[: data.n_runs]))
+            row.update(df_spread_row(data))
             row["wall_time"] = time.perf_counter() - t0
         else:
             method = get_method(task.variant.method)

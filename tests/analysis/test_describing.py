@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.describing import describing_functions
+from hoid.frequency.describing import describing_functions
 from hoid.errors import DataError
 from hoid.frequency.data import average_runs
 from hoid.models.loop import responses
@@ -29,18 +29,18 @@ def test_closed_loop_dfs_equal_the_model(noiseless):
     for name, s in (("H_cl_t", "t"), ("H_cl_d", "d")):
         r = responses(plant, model, theta, fd.omega(s))
         true = r.H_cl_t if s == "t" else r.H_cl_d
-        np.testing.assert_allclose(D.values[name], true, rtol=1e-6)
+        np.testing.assert_allclose(D.response(name).H, true, rtol=1e-6)
     # measured open loops follow from the same coefficients; the division by E = F − X
     # can amplify the closed-loop error by up to |1 + H_ol| (≈ 115 at low ω here), so no
     # useful theory bound: regression tripwire (measured 4.0e-7, as the closed loops)
     r = responses(plant, model, theta, fd.omega_t)
-    np.testing.assert_allclose(D.values["H_ol_t"], r.H_ol_t, rtol=2e-6)
+    np.testing.assert_allclose(D.response("H_ol_t").H, r.H_ol_t, rtol=2e-6)
     r = responses(plant, model, theta, fd.omega_d)
-    np.testing.assert_allclose(D.values["H_ol_d"], r.H_ol_d, rtol=2e-6)
+    np.testing.assert_allclose(D.response("H_ol_d").H, r.H_ol_d, rtol=2e-6)
     # the same DFs as frequency responses: grid and values travel together
     ol = D.response("H_ol_d")
     np.testing.assert_array_equal(ol.omega, fd.omega_d)
-    np.testing.assert_array_equal(ol.H, D.values["H_ol_d"])
+    assert ol.n_runs == fd.n_runs == 2
     ot = D.response("H_ot")  # subsystem DF on ω_t ∪ ω_d, sorted
     np.testing.assert_array_equal(ot.omega, np.sort(np.concatenate([fd.omega_t, fd.omega_d])))
     with pytest.raises(DataError, match="no describing function 'H_xx'"):
@@ -65,18 +65,19 @@ def test_multiloop_fc_within_the_measured_interpolation_error(noiseless, interpo
     for s in ("t", "d"):
         w = fd.omega(s)
         r = responses(plant, model, theta, w)
-        low = (w < 2.0) & ~D.extrapolated[f"H_ot_{s}"]
+        _, _, ex, _ = D.at_set("H_ot", s)
+        low = (w < 2.0) & ~ex
         assert low.sum() >= 3
         for name, true in (("H_ot", r.H_ot), ("H_ox", r.H_ox)):
-            err = np.abs(D.values[f"{name}_{s}"] / true - 1)
+            err = np.abs(D.at_set(name, s)[1] / true - 1)
             assert err[low].max() < _BOUND[plant.kind], (name, s, err)
     # structural exactness: at ω_d, F_t = 0, so U = −H_ox X there without interpolation;
     # the ratio does not see the simulator's hold error: regression tripwire (measured
     # 7.4e-12, against 4e-7 for the closed loops)
     r = responses(plant, model, theta, fd.omega_d)
-    np.testing.assert_allclose(D.values["H_ox_d"], r.H_ox, rtol=3e-11)
+    np.testing.assert_allclose(D.at_set("H_ox", "d")[1], r.H_ox, rtol=3e-11)
     # outer points of each set need extrapolation and are flagged
-    assert D.extrapolated["H_ot_t"][0] and D.extrapolated["H_ot_d"][-1]
+    assert D.at_set("H_ot", "t")[2][0] and D.at_set("H_ot", "d")[2][-1]
 
 
 def test_normalised_interpolation_is_not_worse_than_raw(noiseless):
@@ -86,8 +87,8 @@ def test_normalised_interpolation_is_not_worse_than_raw(noiseless):
         D = describing_functions(fd, normalise=norm)
         w = fd.omega_t
         r = responses(plant, model, theta, w)
-        inside = ~D.extrapolated["H_ox_t"]
-        errs[norm] = np.median(np.abs(D.values["H_ox_t"] / r.H_ox - 1)[inside])
+        _, H, ex, _ = D.at_set("H_ox", "t")
+        errs[norm] = np.median(np.abs(H / r.H_ox - 1)[~ex])
     assert errs[True] <= errs[False]
 
 
@@ -97,4 +98,4 @@ def test_spread_is_zero_for_identical_noiseless_runs(noiseless):
     # phase-corrected noiseless runs are identical: the simulator's hold error depends on
     # frequency only and is the same in both runs, leaving rounding (measured <= 6e-13)
     assert D.spread["H_cl_t"] < 1e-11 and D.spread["H_cl_d"] < 1e-11
-    assert set(D.spread) >= {"H_cl_t", "H_cl_d", "H_ot_t", "H_ox_t", "H_ot_d", "H_ox_d"}
+    assert set(D.spread) == {"H_cl_t", "H_cl_d", "H_ol_t", "H_ol_d", "H_ot", "H_ox"}

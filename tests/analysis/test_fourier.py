@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.describing import closed_loop_dfs
+from hoid.frequency.describing import closed_loop_dfs
 from analysis.fourier import average_condition, measurement_window, run_frequency_data, target_phase_offset
 from hoid.errors import DataError
 from hoid.models.loop import responses

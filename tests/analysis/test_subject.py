@@ -49,7 +49,7 @@ def test_tables(result):
     assert (ok.loc["SI-ftfd", "vaf"] > 90).all() and (ok.loc["DI-ft", "vaf"] > 70).all()
     assert ok["fit_t_omega_c"].notna().all() and ok["fit_t_phase_margin"].notna().all()
     dfs = t["dfs"]
-    assert set(dfs["df"]) >= {"H_cl_t", "H_cl_d", "H_ot_t", "H_ox_d", "H_ol_t"}
+    assert set(dfs["df"]) >= {"H_cl_t", "H_cl_d", "H_ot", "H_ox", "H_ol_t"}
     assert len(t["runs"]) == 6 and t["issues"].empty
 
 
