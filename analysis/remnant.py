@@ -26,7 +26,7 @@ import numpy as np
 
 from hoid.errors import DataError
 from hoid.frequency.data import FrequencyData
-from hoid.frequency.spectral import remnant_at
+from hoid.frequency.spectral import bin_power, remnant_at
 
 __all__ = ["VarianceParts", "run_power", "variance_decomposition",
            "noise_ratio", "psd"]
@@ -40,7 +40,7 @@ def _per_run(fd: FrequencyData, signal: str, which: str) -> np.ndarray:
 
 def run_power(fd: FrequencyData, signal: str, which: str) -> np.ndarray:
     """Per-run variance per harmonic ``|X_k|²/2`` at set ``which``; (n_runs, n_set)."""
-    return 0.5 * np.abs(_per_run(fd, signal, which)) ** 2
+    return bin_power(_per_run(fd, signal, which))
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,50 @@ def test_imports_run_one_way(graph):
                 assert ttop != "analysis", f"{name} imports {t}"
 
 
+#: The identification method families; each registers itself with hoid.identify.
+FAMILIES = ("hoid.nm", "hoid.ssid")
+
+
+def _family(module: str) -> str | None:
+    return next((f for f in FAMILIES if module == f or module.startswith(f + ".")), None)
+
+
+def test_no_method_family_imports_another(graph):
+    # what two families share lives below them: the frequency layer (hoid.frequency) or
+    # the method interface (hoid.identify)
+    for name, targets in graph.items():
+        own = _family(name)
+        if own is None:
+            continue
+        for t in targets:
+            other = _family(t)
+            assert other in (None, own), f"{name} imports {t}: method families do not import each other"
+
+
+def test_analysis_and_the_shared_layers_import_no_method_family(graph):
+    # analysis, the studies, the frequency layer and the method interface reach the
+    # methods only by name through hoid.identify (get_method), never a family module
+    users = ("analysis", "hoid.studies", "hoid.frequency", "hoid.identify", "hoid.metrics")
+    checked = 0
+    for name, targets in graph.items():
+        if not any(name == u or name.startswith(u + ".") for u in users):
+            continue
+        checked += 1
+        bad = sorted(t for t in targets if _family(t))
+        assert not bad, f"{name} imports {', '.join(bad)}: use hoid.identify (get_method) instead"
+    assert checked > 20  # the rule saw the packages it is about
+
+
+def test_the_frequency_layer_imports_no_method_interface(graph):
+    # the frequency layer sits under every method: it knows neither the methods nor
+    # their interface, nor the studies
+    for name, targets in graph.items():
+        if name == "hoid.frequency" or name.startswith("hoid.frequency."):
+            bad = sorted(t for t in targets if t.startswith(("hoid.identify", "hoid.studies", "hoid.simulate"))
+                         or _family(t))
+            assert not bad, f"{name} imports {', '.join(bad)}"
+
+
 def test_no_import_cycle(graph):
     # Tarjan's strongly connected components over the module graph
     index: dict[str, int] = {}

@@ -13,6 +13,13 @@ Modules
 :mod:`hoid.frequency.multiloop`
     Open-loop subsystem DFs by the multi-loop Fourier-coefficient method
     (Prelim. Eqs. 2.1–2.4).
+:mod:`hoid.frequency.describing`
+    ``describing_functions``: every DF of a condition as :class:`FrequencyResponse`
+    objects, with the one DF-spread definition (Paper II Eqs. 10–11).
+:mod:`hoid.frequency.umethod`
+    The U-method terms ``U, F_t, −X`` (Paper II Eq. 8) and the one VAF of a fitted
+    model (Eq. 15).
 
-Nothing here imports an identification method family, ``analysis`` or ``experiment``.
+Nothing here imports the method interface (``hoid.identify``), a method family,
+``analysis`` or ``experiment`` (``tests/test_structure.py``).
 """

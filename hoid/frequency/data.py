@@ -30,7 +30,7 @@ import numpy as np
 
 from hoid.errors import DataError
 from hoid.models.plants import ControlledElement
-from hoid.frequency.spectral import all_coefficients
+from hoid.frequency.spectral import all_coefficients, highest_harmonic
 
 __all__ = ["SIGNALS", "SETS", "FrequencyData", "average_runs", "from_time_signals", "read_parquet"]
 
@@ -346,8 +346,8 @@ def from_time_signals(signals: Mapping[str, np.ndarray], *, fs: float, base_peri
     k_t = np.asarray(k_t, dtype=np.int64)
     k_d = np.asarray(k_d, dtype=np.int64)
     full = {sig: all_coefficients(a) for sig, a in arrays.items()}
-    n_half = n // 2
-    k_max = n_half - 1 if omega_max is None else min(n_half - 1, int(np.floor(omega_max * base_period / (2 * np.pi))))
+    top = highest_harmonic(n)  # DC and Nyquist left out, as in every run variance
+    k_max = top if omega_max is None else min(top, int(np.floor(omega_max * base_period / (2 * np.pi))))
     forcing = np.union1d(k_t, k_d)
     k_n = np.setdiff1d(np.arange(1, k_max + 1), forcing)
     k = {"t": k_t, "d": k_d, "n": k_n}

@@ -8,6 +8,12 @@ Convention (complex amplitude): for ``N`` samples covering exactly one base peri
 so a sinusoid ``A sin(ω_n t + φ)`` (``ω_n = 2πn/T``, ``t`` from the window start) gives
 ``X_n = A exp(j(φ − π/2))``, and the signal's variance is ``Σ_n |X_n|²/2`` over
 ``0 < n < N/2`` (plus the Nyquist bin with weight 1/4 when N is even).
+
+Run variances are taken over the harmonics ``1 .. highest_harmonic(N)``: DC and the
+Nyquist bin (which no forcing sine uses and whose coefficient is real, so it has no
+phase) are left out, by :class:`~hoid.frequency.data.FrequencyData` and
+:func:`remnant_power` alike, so a variance means the same in the simulator and in the
+analysis.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ __all__ = [
     "fourier_coefficients",
     "all_coefficients",
     "bin_power",
+    "highest_harmonic",
     "remnant_at",
     "remnant_power",
 ]
@@ -61,6 +68,11 @@ def all_coefficients(x, *, axis: int = -1) -> np.ndarray:
     """Coefficients at every harmonic ``0 .. N//2`` (same scaling)."""
     x = np.moveaxis(np.asarray(x, dtype=float), axis, -1)
     return np.fft.rfft(x, axis=-1) * (2.0 / x.shape[-1])
+
+
+def highest_harmonic(n_samples: int) -> int:
+    """Highest harmonic of a run's variance for ``n_samples`` samples: below Nyquist."""
+    return (int(n_samples) - 1) // 2
 
 
 def bin_power(coefs: np.ndarray) -> np.ndarray:
@@ -105,7 +117,8 @@ def remnant_at(k_remnant, p_remnant, k_forced, p_forced=None) -> np.ndarray:
     return est
 
 
-def remnant_power(u_all: np.ndarray, forcing_k, *, cap: bool = True) -> tuple[float, float]:
+def remnant_power(u_all: np.ndarray, forcing_k, *, cap: bool = True,
+                  n_samples: int | None = None) -> tuple[float, float]:
     """Remnant variance and total variance of a signal from its coefficients.
 
     Parameters
@@ -117,22 +130,23 @@ def remnant_power(u_all: np.ndarray, forcing_k, *, cap: bool = True) -> tuple[fl
     cap : bool
         Cap the remnant at each forcing bin at the bin's power (:func:`remnant_at`);
         False keeps the estimate linear in the remnant power.
+    n_samples : int, optional
+        N; default ``2·(len(u_all) − 1)`` (an even window, as every run of the suite).
 
     Returns
     -------
     (sigma2_remnant, sigma2_total)
-        Remnant variance: the power at all non-forcing bins (DC excluded) plus, at the
-        forcing bins, the power interpolated from the neighbouring remnant bins; total
-        variance: the power at all bins except DC.
+        Over the harmonics ``1 .. highest_harmonic(N)`` (module docstring).  Remnant
+        variance: the power at all non-forcing bins plus, at the forcing bins, the power
+        interpolated from the neighbouring remnant bins; total variance: the power at
+        all those bins.
     """
-    p = bin_power(u_all)
-    n_half = len(p) - 1
-    p = p.copy()
-    p[-1] *= 0.5  # Nyquist bin (N even): amplitude convention counts it twice
+    n = 2 * (len(u_all) - 1) if n_samples is None else int(n_samples)
+    p = bin_power(u_all)[: highest_harmonic(n) + 1]
     k = np.arange(len(p))
     forcing = np.zeros(len(p), bool)
     fk = np.asarray(forcing_k, dtype=int)
-    forcing[fk[(fk > 0) & (fk <= n_half)]] = True
+    forcing[fk[(fk > 0) & (fk < len(p))]] = True
     rem = (~forcing) & (k > 0)
     total = float(p[1:].sum())
     if rem.sum() < 2:

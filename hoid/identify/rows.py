@@ -105,6 +105,35 @@ def _weights(weights, omega: np.ndarray, base: np.ndarray, method: str) -> np.nd
     return w * base
 
 
+def _closed_loop_rows(data, method: str) -> tuple[np.ndarray, ...]:
+    """CLDF rows: the closed-loop DFs ``X/F_t`` (and ``X/F_d``) of the data."""
+    parts = []
+    for s in ["t"] + (["d"] if method == "CLDF_td" else []):
+        F = _c(data, "f_t" if s == "t" else "f_d", s)
+        if np.any(F == 0):
+            raise DataError(f"{method}: the forcing function has no power at some omega_{s}; "
+                            "the closed-loop DF X/F is undefined there")
+        w = np.asarray(data.omega(s), dtype=float)
+        parts.append((w, data.H_cl_t if s == "t" else data.H_cl_d,
+                      np.full(w.size, _K["CLt" if s == "t" else "CLd"]), np.asarray(data.k[s])))
+    om, y, kind, h = (np.concatenate(v) for v in zip(*parts))
+    a = np.asarray(data.plant.freqresp(om), dtype=complex)
+    return om, y, kind, h, a, np.zeros_like(a), np.ones(om.size)
+
+
+def _oldf_rows(data, interpolation: str, wb: float) -> tuple[np.ndarray, ...]:
+    """OLDF rows: H_ot then H_ox of the multi-loop FC method at ω_t ∪ ω_d, the
+    extrapolated outer points with base weight 0."""
+    w2, Hot, Hox, wk = multiloop_fc(data, interpolation)
+    hh = np.rint(w2 / wb).astype(np.int64)
+    y = np.concatenate([Hot, Hox])
+    if not np.all(np.isfinite(y)):
+        raise DataError("OLDF: the multi-loop FC describing functions are not finite")
+    kind = np.concatenate([np.full(w2.size, _K["OLt"]), np.full(w2.size, _K["OLx"])])
+    return (np.concatenate([w2, w2]), y, kind, np.concatenate([hh, hh]), np.zeros_like(y),
+            np.zeros_like(y), np.concatenate([wk, wk]))
+
+
 def build_rows(method: str, data, *, weights=None, omega_max: float | None = None,
                interpolation: Literal["linear", "polar"] = "linear") -> CostRows:
     """The cost rows of ``method`` on ``data`` (see the module table)."""
@@ -126,38 +155,12 @@ def build_rows(method: str, data, *, weights=None, omega_max: float | None = Non
     if method in ("U1_t", "U2_td", "U1_n", "U2_n"):
         use = {"U1_t": ["t"], "U2_td": ["t", "d"], "U1_n": ["t", "n"], "U2_n": ["t", "d", "n"]}[method]
         r = u_terms(data, use, omega_max)
-        base = np.ones(r["omega"].size)
         om, y, a, b, h = r["omega"], r["y"], r["a"], r["b"], r["h"]
-        kind = np.full(om.size, _K["U"])
+        kind, base = np.full(om.size, _K["U"]), np.ones(om.size)
     elif method in ("CLDF_t", "CLDF_td"):
-        use = ["t"] + (["d"] if method == "CLDF_td" else [])
-        om_l, y_l, kd_l, h_l = [], [], [], []
-        for s in use:
-            w = np.asarray(data.omega(s), dtype=float)
-            F = _c(data, "f_t" if s == "t" else "f_d", s)
-            if np.any(F == 0):
-                raise DataError(f"{method}: the forcing function has no power at some omega_{s}; "
-                                "the closed-loop DF X/F is undefined there")
-            om_l.append(w)
-            y_l.append(_c(data, "x", s) / F)
-            kd_l.append(np.full(w.size, _K["CLt" if s == "t" else "CLd"]))
-            h_l.append(np.asarray(data.k[s]))
-        om, y, kind, h = (np.concatenate(v) for v in (om_l, y_l, kd_l, h_l))
-        a = np.asarray(data.plant.freqresp(om), dtype=complex)
-        b = np.zeros_like(a)
-        base = np.ones(om.size)
+        om, y, kind, h, a, b, base = _closed_loop_rows(data, method)
     else:  # OLDF
-        w2, Hot, Hox, wk = multiloop_fc(data, interpolation)
-        hh = np.rint(w2 / wb).astype(np.int64)
-        om = np.concatenate([w2, w2])
-        y = np.concatenate([Hot, Hox])
-        kind = np.concatenate([np.full(w2.size, _K["OLt"]), np.full(w2.size, _K["OLx"])])
-        h = np.concatenate([hh, hh])
-        a = np.zeros_like(y)
-        b = np.zeros_like(y)
-        base = np.concatenate([wk, wk])
-        if not np.all(np.isfinite(y)):
-            raise DataError("OLDF: the multi-loop FC describing functions are not finite")
+        om, y, kind, h, a, b, base = _oldf_rows(data, interpolation, wb)
     W = _weights(weights, om, base, method)
     harmonic_ok = np.allclose(h * wb, om, rtol=1e-9, atol=0.0)
     return CostRows(kind=np.asarray(kind, np.int64), omega=om, y=y, a=a, b=b, weight=W,

@@ -29,17 +29,9 @@ _SLOTS = ("K_e", "T_Le", "T_le", "tau_v", "omega_nms", "zeta_nms", "K_f", "tau_f
 
 
 class Cost(RowCost):
-    """Batched cost ``J(theta)`` of one method on one data set.
-
-    Parameters
-    ----------
-    model : PreviewModel
-        Operator model; ``theta`` is ordered as ``model.names``.
-    rows : CostRows
-        Data rows.
-    backend : {"compiled", "numpy"}
-        Evaluation backend (same formula).
-    """
+    """The row cost of :class:`hoid.identify.cost.RowCost` (same ``model`` and ``rows``)
+    with a choice of ``backend``: ``"compiled"`` (default) or ``"numpy"`` (the same
+    formula)."""
 
     def __init__(self, model: PreviewModel, rows: CostRows,
                  backend: Literal["compiled", "numpy"] = "compiled") -> None:

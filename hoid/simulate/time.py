@@ -14,7 +14,7 @@ from hoid.frequency.data import SIGNALS, FrequencyData, average_runs, from_time_
 from hoid.models.loop import responses
 from hoid.models.plants import ControlledElement
 from hoid.models.remnant import RemnantSpec
-from hoid.frequency.spectral import all_coefficients, remnant_power
+from hoid.frequency.spectral import all_coefficients, highest_harmonic, remnant_power
 from hoid.simulate._loop import _run_loop, _steady_inputs
 from hoid.simulate.frequency import _check_pair, _forcing_parts, _sines
 
@@ -227,7 +227,8 @@ def simulate_time(plant: ControlledElement, model, theta, forcing_t, forcing_d=N
         cf = all_coefficients(u[win])
         c1 = all_coefficients(u1s[win])
         P1, _ = remnant_power(c1, forcing_k, cap=False)  # linear in K²: the quadratic below
-        pw = lambda a, b: float(0.5 * np.real(np.sum(a[1:] * np.conj(b[1:]))))  # noqa: E731
+        top = highest_harmonic(win.stop - win.start) + 1  # the bins of every run variance
+        pw = lambda a, b: float(0.5 * np.real(np.sum(a[1:top] * np.conj(b[1:top]))))  # noqa: E731
         a_ff, a_f1, a_11 = pw(cf, cf), pw(cf, c1), pw(c1, c1)
         nr = remnant.noise_ratio
         if remnant_gain is not None:
