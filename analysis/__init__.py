@@ -14,8 +14,9 @@ Run files (:mod:`analysis.loading`)
     ``load_run``, ``select_runs``, ``MeasurementRun``.
 One condition, one subject (:mod:`analysis.subject`)
     ``analyse_condition``, ``analyse_subject``, ``ConditionResult``, ``SubjectResult``.
-Describing functions and remnant (:mod:`hoid.frequency.describing`, :mod:`analysis.remnant`)
-    ``describing_functions``, ``variance_decomposition``, ``noise_ratio``.
+Remnant (:mod:`analysis.remnant`; the describing functions are
+``hoid.describing_functions``)
+    ``variance_decomposition``, ``noise_ratio``.
 Outputs (:mod:`analysis.output`, :mod:`analysis.tables`)
     ``write_outputs``, ``subject_tables``.
 Cohorts on Dask (:mod:`analysis.batch`, :mod:`analysis.stats`)
@@ -36,7 +37,6 @@ _PUBLIC: dict[str, str] = {
     "analyse_subject": "analysis.subject",
     "ConditionResult": "analysis.subject",
     "SubjectResult": "analysis.subject",
-    "describing_functions": "hoid.frequency.describing",
     "variance_decomposition": "analysis.remnant",
     "noise_ratio": "analysis.remnant",
     "write_outputs": "analysis.output",

@@ -13,7 +13,7 @@ Definitions
   al. 2019, as in App. 7.1), capped at the measured ``P_k`` so that no part is negative.
 * Decomposition: target ``Σ_{k_t}(P_k − P̂_n,k)``, disturbance ``Σ_{k_d}(P_k − P̂_n,k)``,
   remnant ``Σ_{k_n} P_k + Σ_{k_t∪k_d} P̂_n,k``; the three add up to ``σ²`` exactly.
-* SNR weights ρ of Paper II Eq. 10: :func:`hoid.metrics.snr_weights` (same interpolation).
+* SNR weights ρ of Paper II Eq. 10: :func:`hoid.frequency.spread.snr_weights` (same interpolation).
 * Noise ratio ``σ²_u,n/σ²_u``: per run, then averaged over the runs.  Never from the
   complex run average (averaging incoherent remnant divides its power by N_runs).
 """

@@ -20,9 +20,11 @@ Forcing functions (:mod:`hoid.forcing`, :mod:`hoid.signals`)
     ``design_multisine``.
 The one DFT (:mod:`hoid.frequency.spectral`)
     ``fourier_coefficients``.
-Frequency data (:mod:`hoid.frequency.data`, :mod:`hoid.frequency.response`)
+Frequency data (:mod:`hoid.frequency.data`, :mod:`hoid.frequency.response`,
+:mod:`hoid.frequency.describing`)
     ``FrequencyData``, ``average_runs``, ``read_parquet``; ``FrequencyResponse``
-    (a sampled H(jω) with its ``margins()``).
+    (a sampled H(jω) with its ``margins()``); ``describing_functions`` (every DF of a
+    condition with its spread over runs).
 Simulation (:mod:`hoid.simulate`)
     ``simulate_frequency``, ``simulate_time``, ``simulate_runs``, ``StepOperator``.
 Protocols (:mod:`hoid.protocol`)
@@ -63,6 +65,7 @@ _PUBLIC: dict[str, str] = {
     "average_runs": "hoid.frequency.data",
     "read_parquet": "hoid.frequency.data",
     "FrequencyResponse": "hoid.frequency.response",
+    "describing_functions": "hoid.frequency.describing",
     "simulate_frequency": "hoid.simulate",
     "simulate_time": "hoid.simulate",
     "simulate_runs": "hoid.simulate",

@@ -16,6 +16,8 @@ Modules
 :mod:`hoid.frequency.describing`
     ``describing_functions``: every DF of a condition as :class:`FrequencyResponse`
     objects, with the one DF-spread definition (Paper II Eqs. 10–11).
+:mod:`hoid.frequency.spread`
+    The DF-spread formula and its SNR weights ρ (Paper II Eqs. 10–11).
 :mod:`hoid.frequency.umethod`
     The U-method terms ``U, F_t, −X`` (Paper II Eq. 8) and the one VAF of a fitted
     model (Eq. 15).

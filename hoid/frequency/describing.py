@@ -26,9 +26,9 @@ reports and studies alike::
     σ_k = sqrt(Σ_i ρ_i,k |Ĥ_i,k − μ̂_k|² / N_runs),      μ_σ = (1/N_DF) Σ_k σ_k
 
 with ``Ĥ_i`` the DF of run i alone, ``μ̂_k`` the plain mean of the per-run DFs,
-``ρ_i,k = 1 − Ŝ_uu,n/S_uu`` of run i at ω_k (:func:`hoid.metrics.snr_weights`), the
+``ρ_i,k = 1 − Ŝ_uu,n/S_uu`` of run i at ω_k (:func:`hoid.frequency.spread.snr_weights`), the
 complex difference taken as a squared magnitude (as for Eqs. 13–14; data/README.md,
-"Known inconsistencies"), computed by :func:`hoid.metrics.df_spread`.  The frequencies
+"Known inconsistencies"), computed by :func:`hoid.frequency.spread.df_spread`.  The frequencies
 of the average (``N_DF`` "estimated data points of the describing function"):
 
 * ``H_cl_t``, ``H_ol_t``: ω_t; ``H_cl_d``, ``H_ol_d``: ω_d;
@@ -49,7 +49,7 @@ from hoid.errors import DataError, check_option
 from hoid.frequency.data import SETS, SIGNALS, FrequencyData
 from hoid.frequency.multiloop import multiloop_fc
 from hoid.frequency.response import FrequencyResponse
-from hoid.metrics import df_spread, snr_weights
+from hoid.frequency.spread import df_spread, snr_weights
 
 __all__ = ["INTERPOLATIONS", "SPREADS", "closed_loop_dfs", "open_loop_dfs", "single_run",
            "describing_functions", "DescribingFunctions"]

@@ -9,7 +9,7 @@ import pytest
 
 from analysis.remnant import noise_ratio, psd, variance_decomposition
 from hoid.frequency.spectral import remnant_at
-from hoid.metrics import snr_weights
+from hoid.frequency.spread import snr_weights
 from hoid.frequency.data import SETS, SIGNALS, FrequencyData
 from hoid.models.plants import single_integrator
 from hoid.models.remnant import RemnantSpec

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from hoid.errors import DataError, ParameterError
-from hoid.metrics import crossover, df_spread, eps_cl, eps_ol, mae, vaf
+from hoid.frequency.spread import df_spread
+from hoid.metrics import crossover, eps_cl, eps_ol, mae, vaf
 
 
 def test_mae_known_answer():
@@ -110,7 +111,12 @@ def test_frequency_response_keeps_omega_and_values_together():
     # with 400 points over 2.5 decades (spacing 1.5 %): within 1e-4 relative / 0.01°
     assert m.omega_c == pytest.approx(K, rel=1e-4)
     assert m.phase_margin == pytest.approx(90.0 - np.degrees(K * tau), abs=0.01)
-    assert m == crossover(w, L.H)  # the one implementation
+    c = crossover(w, L.H)  # the one implementation of the gain crossover
+    assert (m.omega_c, m.phase_margin, m.found) == (c.omega_c, c.phase_margin, c.found)
+    # phase crossover where ωτ + 90° = 180°, ω = π/(2τ); gain margin 1/|L| there = ω/K
+    w_pc = np.pi / (2 * tau)
+    assert m.omega_pc == pytest.approx(w_pc, rel=1e-4)
+    assert m.gain_margin == pytest.approx(w_pc / K, rel=1e-4)
     # series connection and selection keep the grid
     P = FrequencyResponse.from_function(lambda w: 1.0 / (1j * w), w, "P")
     LP = L.series(P)
