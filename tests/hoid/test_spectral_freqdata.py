@@ -42,7 +42,10 @@ def test_remnant_power_interpolates_forcing_bins():
     # var(noise) = 1; the 10-amplitude sine adds 50 to the total only.  The sample
     # variance of 20000 normals has a relative sd of 1 %: tolerance 4 %.
     assert rem == pytest.approx(np.var(noise), rel=0.04)
-    assert tot == pytest.approx(np.var(x), rel=1e-9)
+    # run variances leave DC and the Nyquist bin out (its share of var(x) is |X_N/2|²/4)
+    nyquist = abs(all_coefficients(x)[-1]) ** 2 / 4
+    assert nyquist > 0
+    assert tot == pytest.approx(np.var(x) - nyquist, rel=1e-9)
 
 
 def _si_data():
