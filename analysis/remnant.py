@@ -4,16 +4,16 @@ Prelim. Sec. 7.1.3), from frequency data with per-run coefficients.
 Definitions
 -----------
 * Variance carried by harmonic k of one run: ``P_k = |X_k|²/2`` (coefficient convention
-  of :mod:`hoid.spectral`: a sine of amplitude A has ``|X_k| = A``, variance ``A²/2``).
+  of :mod:`hoid.frequency.spectral`: a sine of amplitude A has ``|X_k| = A``, variance ``A²/2``).
   The one-sided PSD in signal²/(rad/s) is ``P_k/Δω`` with ``Δω = 2π/T``.
 * Variance of a run: ``σ² = Σ P_k`` over the target, disturbance and remnant harmonics
   held (DC excluded; up to Nyquist unless the data were limited by ``omega_max``).
-* Remnant at a forcing frequency: :func:`hoid.spectral.remnant_at`, interpolated
+* Remnant at a forcing frequency: :func:`hoid.frequency.spectral.remnant_at`, interpolated
   linearly in k between the nearest remnant harmonics below and above (van der El et
   al. 2019, as in App. 7.1), capped at the measured ``P_k`` so that no part is negative.
 * Decomposition: target ``Σ_{k_t}(P_k − P̂_n,k)``, disturbance ``Σ_{k_d}(P_k − P̂_n,k)``,
   remnant ``Σ_{k_n} P_k + Σ_{k_t∪k_d} P̂_n,k``; the three add up to ``σ²`` exactly.
-* SNR weights ρ of Paper II Eq. 10: :func:`hoid.metrics.snr_weights` (same interpolation).
+* SNR weights ρ of Paper II Eq. 10: :func:`hoid.frequency.spread.snr_weights` (same interpolation).
 * Noise ratio ``σ²_u,n/σ²_u``: per run, then averaged over the runs.  Never from the
   complex run average (averaging incoherent remnant divides its power by N_runs).
 """
@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from hoid.errors import DataError
-from hoid.freqdata import FrequencyData
-from hoid.spectral import remnant_at
+from hoid.frequency.data import FrequencyData
+from hoid.frequency.spectral import bin_power, remnant_at
 
 __all__ = ["VarianceParts", "run_power", "variance_decomposition",
            "noise_ratio", "psd"]
@@ -40,7 +40,7 @@ def _per_run(fd: FrequencyData, signal: str, which: str) -> np.ndarray:
 
 def run_power(fd: FrequencyData, signal: str, which: str) -> np.ndarray:
     """Per-run variance per harmonic ``|X_k|²/2`` at set ``which``; (n_runs, n_set)."""
-    return 0.5 * np.abs(_per_run(fd, signal, which)) ** 2
+    return bin_power(_per_run(fd, signal, which))
 
 
 @dataclass(frozen=True)

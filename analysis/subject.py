@@ -3,7 +3,7 @@ crossover and the fits of every registered identification method; tables out.
 
 Entry points
 ------------
-* :func:`analyse_condition` — one condition's :class:`~hoid.freqdata.FrequencyData`
+* :func:`analyse_condition` — one condition's :class:`~hoid.frequency.data.FrequencyData`
   (from run files or straight from :mod:`hoid.simulate`).
 * :func:`analyse_subject` — a subject folder of run files (``DATA_DIR/<subject>``).
 * :func:`analysis.output.write_outputs` — tables (Parquet + CSV), frequency data and the HTML report,
@@ -30,13 +30,13 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from analysis.crossover import forcing_bandwidth, forcing_spectrum, mcruer_prediction
-from analysis.describing import DescribingFunctions, describing_functions
+from hoid.frequency.describing import DescribingFunctions, describing_functions
 from analysis.fourier import average_condition
 from analysis.grouping import forcing_groups
 from analysis.loading import MeasurementRun, SubjectRuns, select_runs
 from analysis.remnant import VarianceParts, variance_decomposition
 from hoid.errors import DataError, HoidError
-from hoid.freqdata import FrequencyData
+from hoid.frequency.data import FrequencyData
 from hoid.identify import IdentificationResult, available_methods, get_method
 from hoid.metrics import NO_CROSSOVER, Crossover, fitted_crossover
 from hoid.models.operator import model_for_plant
@@ -140,7 +140,7 @@ def resolve_methods(methods: Sequence[str] | str | None) -> tuple[str, ...]:
 
 def _fit(fd_fit: FrequencyData, fd_full: FrequencyData, method: str,
          options: Mapping[str, Any], model=None) -> FitResult:
-    from hoid.nm.methods import vaf_of
+    from hoid.frequency.umethod import vaf_of
 
     t0 = time.perf_counter()
     m = get_method(method)
@@ -197,7 +197,7 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
     method_options : mapping, optional
         Per-method keyword options (by method name), merged over :data:`DEFAULT_OPTIONS`.
     interpolation, normalise
-        Multi-loop FC settings (:func:`analysis.describing.open_loop_dfs`).
+        Multi-loop FC settings (:func:`hoid.frequency.describing.open_loop_dfs`).
     omega_max_fit : float, optional
         Highest remnant frequency given to the methods, rad/s (default: the highest
         forcing frequency, rounded up to a harmonic).
@@ -217,7 +217,7 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
     var_u = variance_decomposition(fd, "u")
     var_e = variance_decomposition(fd, "e")
     m_t = dfs.response("H_ol_t").margins()
-    m_d = dfs.response("H_ol_d").margins() if "H_ol_d" in dfs.values else NO_CROSSOVER
+    m_d = dfs.response("H_ol_d").margins() if "H_ol_d" in dfs.responses else NO_CROSSOVER
     w_i_t, w_i_d = _bandwidths(fd)
     kind = fd.plant.kind
     try:

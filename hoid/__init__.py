@@ -18,11 +18,13 @@ Models (:mod:`hoid.models`)
 Forcing functions (:mod:`hoid.forcing`, :mod:`hoid.signals`)
     ``Multisine``, ``ForcingSet``, ``load_forcing``, ``available_forcing``,
     ``design_multisine``.
-The one DFT (:mod:`hoid.spectral`)
+The one DFT (:mod:`hoid.frequency.spectral`)
     ``fourier_coefficients``.
-Frequency data (:mod:`hoid.freqdata`, :mod:`hoid.freqresp`)
+Frequency data (:mod:`hoid.frequency.data`, :mod:`hoid.frequency.response`,
+:mod:`hoid.frequency.describing`)
     ``FrequencyData``, ``average_runs``, ``read_parquet``; ``FrequencyResponse``
-    (a sampled H(jω) with its ``margins()``).
+    (a sampled H(jω) with its ``margins()``); ``describing_functions`` (every DF of a
+    condition with its spread over runs).
 Simulation (:mod:`hoid.simulate`)
     ``simulate_frequency``, ``simulate_time``, ``simulate_runs``, ``StepOperator``.
 Protocols (:mod:`hoid.protocol`)
@@ -58,11 +60,12 @@ _PUBLIC: dict[str, str] = {
     "load_forcing": "hoid.forcing",
     "available_forcing": "hoid.forcing",
     "design_multisine": "hoid.forcing",
-    "fourier_coefficients": "hoid.spectral",
-    "FrequencyData": "hoid.freqdata",
-    "average_runs": "hoid.freqdata",
-    "read_parquet": "hoid.freqdata",
-    "FrequencyResponse": "hoid.freqresp",
+    "fourier_coefficients": "hoid.frequency.spectral",
+    "FrequencyData": "hoid.frequency.data",
+    "average_runs": "hoid.frequency.data",
+    "read_parquet": "hoid.frequency.data",
+    "FrequencyResponse": "hoid.frequency.response",
+    "describing_functions": "hoid.frequency.describing",
     "simulate_frequency": "hoid.simulate",
     "simulate_time": "hoid.simulate",
     "simulate_runs": "hoid.simulate",

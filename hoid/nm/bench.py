@@ -153,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     from hoid.errors import check_option
-    from hoid.nm.methods import METHODS
+    from hoid.identify.rows import METHODS
 
     p = argparse.ArgumentParser(prog="python -m hoid bench nm", description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=epilog("python -m hoid bench nm --methods all",

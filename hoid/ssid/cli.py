@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    from hoid.freqdata import read_parquet
+    from hoid.frequency.data import read_parquet
     from hoid.ssid.method import ssid
     from hoid.ssid.pool import CandidatePool
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from hoid.errors import DataError, ParameterError
-from hoid.metrics import crossover, df_spread, eps_cl, eps_ol, mae, vaf
+from hoid.frequency.spread import df_spread
+from hoid.metrics import crossover, eps_cl, eps_ol, mae, vaf
 
 
 def test_mae_known_answer():
@@ -100,7 +101,7 @@ def test_fitted_crossover_of_the_reference_loops():
 
 
 def test_frequency_response_keeps_omega_and_values_together():
-    from hoid.freqresp import FrequencyResponse
+    from hoid.frequency.response import FrequencyResponse
 
     w = np.geomspace(0.1, 30.0, 400)
     K, tau = 3.0, 0.25
@@ -120,6 +121,10 @@ def test_frequency_response_keeps_omega_and_values_together():
     m3 = FrequencyResponse.from_function(lambda w: sys3(1j * w), w, "L3").margins()
     assert m3.omega_c == pytest.approx(wcp, rel=1e-4)
     assert m3.phase_margin == pytest.approx(pm, abs=0.01)
+    # phase crossover where ωτ + 90° = 180°, ω = π/(2τ); gain margin 1/|L| there = ω/K
+    w_pc = np.pi / (2 * tau)
+    assert m.omega_pc == pytest.approx(w_pc, rel=1e-4)
+    assert m.gain_margin == pytest.approx(w_pc / K, rel=1e-4)
     # series connection and selection keep the grid
     P = FrequencyResponse.from_function(lambda w: 1.0 / (1j * w), w, "P")
     LP = L.series(P)
