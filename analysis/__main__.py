@@ -102,9 +102,16 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=2020, help="remnant seed of the virtual operator (default: %(default)s)")
     _add_analysis_options(d)
     im = sub.add_parser("import", help="recordings (CSV, NPZ, .mat) to run files from a TOML mapping", formatter_class=argparse.RawDescriptionHelpFormatter,
-                        epilog=epilog("python -m analysis import mapping.toml --out data"))
+                        epilog=epilog("python -m analysis import mapping.toml --out data --dry-run",
+                                      "python -m analysis import mapping.toml --out data"))
     im.add_argument("mapping", help="TOML mapping (see docs/analysis.md, 'Bring your own data')")
-    im.add_argument("--out", required=True, help="data folder; DATA_DIR/<subject>/ is written")
+    im.add_argument("--out", required=True, help="data folder; DATA_DIR/<subject>/ is written or added to")
+    im.add_argument("--dry-run", action="store_true",
+                    help="print per trial what would be written (subject, condition, duration, rate, "
+                         "run-in, forcing check, signs); write nothing")
+    im.add_argument("--on-duplicate", choices=["skip", "refuse"], default=None,
+                    help="a trial imported before (same source checksum and trial, or run_id): skip it "
+                         "with one line, or refuse the import (default: the mapping's on_duplicate, else skip)")
     be = sub.add_parser("bench", help="cohort batch benchmark (8 subjects × 4 conditions × 5 runs)", formatter_class=argparse.RawDescriptionHelpFormatter,
                         epilog=epilog("python -m analysis bench --repeats 1"))
     be.add_argument("--root", default="bench-output/cohort", help="cohort folder (simulated once; default: %(default)s)")
@@ -193,12 +200,9 @@ def _cmd_subject(a) -> int:
 
 
 def _cmd_import(a) -> int:
-    from analysis.importing import import_recordings
+    from analysis.import_cli import run_import
 
-    folder = import_recordings(a.mapping, a.out)
-    n = len(list(folder.glob("*.parquet")))
-    print(f"{folder.name}: {n} run files -> {folder}")
-    return ExitCode.OK
+    return run_import(a)
 
 
 def _cmd_batch(a) -> int:
