@@ -11,7 +11,10 @@ with one :class:`hoid.errors.DataError` that names the file and the fault:
 * NaN or infinite samples in ``t, f_t, f_d, u, x, e``;
 * sample rate not as declared: the ``t`` column is not ``k/fs`` (tolerance 1e-6 s);
 * too short for run-in + measurement, or a measurement time that is not one base period
-  of the forcing functions.
+  of the forcing functions;
+* a declared forcing that is not in the recorded ``f_t``/``f_d``
+  (:func:`hoid.presence.check_forcing`: the refusal names the best-matching base period
+  and harmonics), so that no DF is computed at harmonics without power.
 
 Runs whose status is not ``complete`` (``partial``/``aborted``/``invalid``) are skipped
 with an :class:`IncompleteRunWarning` unless ``include_incomplete=True``.
@@ -31,6 +34,7 @@ from experiment.runfile import read_manifest, read_run
 from hoid.errors import DataError
 from hoid.frequency.data import FrequencyData
 from hoid.models.plants import ControlledElement
+from hoid.presence import check_forcing
 
 __all__ = [
     "IncompleteRunWarning",
@@ -195,6 +199,7 @@ def load_run(path: str | os.PathLike) -> MeasurementRun:
         k_d, a_d = np.zeros(0, np.int64), np.zeros(0)
     else:
         k_d, a_d, _ = _forcing(path, dist, "disturbance", T)
+    check_forcing(sig, fs=fs, run_in=run_in, measurement=T, k_t=k_t, k_d=k_d, where=str(path))
     try:
         plant = ControlledElement.from_dict(meta["plant"])
     except (ValueError, TypeError) as exc:

@@ -97,7 +97,8 @@ class ForcingPresence:
                 f"neighbouring bins ({MIN_RATIO_DB:g} dB needed), {100 * self.coverage:.0f} % of "
                 f"the variance ({100 * MIN_COVERAGE:g} % needed)")
         if self.present:
-            return f"{self.signal} ok ({head.split(': ', 1)[1]})"
+            return (f"{self.signal} ok (>= {lo:.0f} dB over neighbouring bins, {100 * self.coverage:.0f} % "
+                    "of the variance)")
         weak = self.weak
         parts = [head]
         if weak:

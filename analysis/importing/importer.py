@@ -270,7 +270,8 @@ def import_recordings(mapping: str | Path, out: str | Path, *, dry_run: bool = F
             dup = ids.get(pr.spec.run_id) or seen_ids.get(pr.spec.run_id)
             why = f"same run_id {pr.spec.run_id!r}"
         if dup:
-            line = f"{pr.source}: {pr.label} already imported as {dup} ({why})"
+            trial = f" trial {pr.spec.trial}" if pr.spec.trial is not None else ""
+            line = f"{pr.source}{trial}: already imported as {dup} ({why})"
             if policy == "refuse" and not dry_run:
                 raise DataError(f"{line}; on_duplicate = \"refuse\": nothing written")
             pr.duplicate_of = dup

@@ -6,7 +6,8 @@ so it is advanced by ``n`` and every stream is cut to the samples all of them co
 
 A time column (``[time]``: ``name``/``index``, ``scale`` to s) must rise strictly and at
 the declared rate (``fs``; when the mapping gives none, the median step sets it).  Its
-jitter, the largest deviation from the constant-rate grid ``t_0 + i/fs``, is measured
+jitter, the largest deviation from the constant-rate grid ``t_0 + i/fs`` (``t_0``
+fitted), is measured
 and recorded; beyond ``tolerance`` (default 0.1 sample) the trial is refused naming the
 jitter, unless ``resample = true``: then every stream is interpolated linearly onto the
 grid and the run's metadata say so.
@@ -68,14 +69,15 @@ def trial_signals(m: ImportMapping, run: RunSpec, rec: Recording,
             i = int(np.argmax(dt <= 0))
             raise DataError(f"{where}: time column does not rise at sample {i + 1} "
                             f"({t[i]:.6g} s then {t[i + 1]:.6g} s); allowed: strictly increasing times")
-        rate = 1.0 / float(np.median(dt))
+        i = np.arange(t.size)
+        rate = 1.0 / float(np.polyfit(i, t, 1)[0])      # least squares: robust to clock jitter
         if fs is None:
             fs = rate
         elif abs(rate - fs) > 1e-3 * fs:
-            raise DataError(f"{where}: time column steps at {rate:.6g} Hz (median), fs = {fs:g} Hz in "
-                            "the mapping; allowed: within 0.1 %")
-        grid = t[0] + np.arange(t.size) / fs
-        jitter = float(np.max(np.abs(t - grid)))
+            raise DataError(f"{where}: time column runs at {rate:.6g} Hz (least-squares slope), fs = "
+                            f"{fs:g} Hz in the mapping; allowed: within 0.1 %")
+        t0 = float(np.mean(t - i / fs))
+        jitter = float(np.max(np.abs(t - (t0 + i / fs))))
         tol = m.time.tolerance if m.time.tolerance is not None else 0.1 / fs
         info["time"] = {"jitter_s": jitter, "tolerance_s": tol, "rate_hz": rate, "resampled": False}
         if jitter > tol:
@@ -85,7 +87,7 @@ def trial_signals(m: ImportMapping, run: RunSpec, rec: Recording,
                                 "set time.resample = true to interpolate onto a constant rate, or "
                                 "raise time.tolerance")
             n = int(np.floor((t[-1] - t[0]) * fs + 1e-9)) + 1
-            grid = t[0] + np.arange(n) / fs
+            grid = t[0] + np.arange(n) / fs       # from the first sample, at the declared rate
             sig = {s: np.interp(grid, t, v) for s, v in sig.items()}
             info["time"]["resampled"] = True
             info["time"]["method"] = "linear interpolation onto t_0 + i/fs"
