@@ -9,8 +9,10 @@
   ``bentinck2020`` protocol into a fresh folder, its analysis with every registered
   method, and the report; prints where the report is.
 
-* ``import MAPPING.toml --out DATA_DIR`` — recordings (CSV, NPZ, .mat) to run files
-  (:mod:`analysis.importing`).
+* ``import MAPPING.toml --out DATA_DIR [--dry-run]`` — other labs' recordings (CSV,
+  NPZ, .mat v5/v7.3) to run files, added to the subject (:mod:`analysis.importing`).
+* ``export DIR --out OUT`` — a subject's runs, frequency data, DFs and fits to MATLAB
+  ``.mat`` and tidy CSV/Parquet (:mod:`analysis.export`).
 
 Exit status (:mod:`hoid.exitcodes`): 0 success, 2 usage error (unknown option or method),
 3 invalid input data (one line on stderr naming the file and fault, no traceback),
@@ -112,6 +114,15 @@ def _parser() -> argparse.ArgumentParser:
     im.add_argument("--on-duplicate", choices=["skip", "refuse"], default=None,
                     help="a trial imported before (same source checksum and trial, or run_id): skip it "
                          "with one line, or refuse the import (default: the mapping's on_duplicate, else skip)")
+    ex = sub.add_parser("export", help="a subject's runs, frequency data, DFs and fits to .mat and tidy tables",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog=epilog("python -m analysis export data/P07 --out results",
+                                      "python -m analysis export data/P07 --out results --format mat --methods CLDF_t"))
+    ex.add_argument("dir", help="subject folder of run files (DATA_DIR/<subject>)")
+    ex.add_argument("--out", required=True, help="output folder (OUT/<subject>/export/ is written)")
+    ex.add_argument("--format", default="mat,csv,parquet",
+                    help="comma-separated: mat (MATLAB v5), csv, parquet (default: %(default)s)")
+    _add_analysis_options(ex)
     be = sub.add_parser("bench", help="cohort batch benchmark (8 subjects × 4 conditions × 5 runs)", formatter_class=argparse.RawDescriptionHelpFormatter,
                         epilog=epilog("python -m analysis bench --repeats 1"))
     be.add_argument("--root", default="bench-output/cohort", help="cohort folder (simulated once; default: %(default)s)")
@@ -205,6 +216,21 @@ def _cmd_import(a) -> int:
     return run_import(a)
 
 
+def _cmd_export(a) -> int:
+    from analysis.export import export_subject
+    from hoid.errors import output_error
+
+    formats = [f.strip() for f in a.format.split(",") if f.strip()]
+    try:
+        dest, files = export_subject(a.dir, a.out, formats=formats, progress=_progress, **_options(a))
+    except OSError as exc:
+        raise output_error(a.out, exc) from None
+    print(f"{Path(a.dir).name}: {len(files)} files -> {dest}")
+    for f in files:
+        print(f"  {f.name}")
+    return ExitCode.OK
+
+
 def _cmd_batch(a) -> int:
     from analysis.batch import run_batch
     from hoid.errors import output_error
@@ -274,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
 
             return bench_main(a.root, a.out, a.repeats, not a.no_report)
         return int({"run": _cmd_run, "subject": _cmd_subject, "batch": _cmd_batch, "demo": _cmd_demo,
-                    "import": _cmd_import}[a.cmd](a))
+                    "import": _cmd_import, "export": _cmd_export}[a.cmd](a))
 
     return cli_main(f"python -m analysis {a.cmd}", body)
 
