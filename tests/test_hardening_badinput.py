@@ -117,7 +117,28 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
     pq.write_table(pa.table({"k": [1]}).replace_schema_metadata(
         {b"hoid.frequency_data": b"[1, 2, 3]"}), freq)
 
+    imp = tmp / "imp"
+    imp.mkdir()
+    (imp / "c.csv").write_text("# exported by the lab's logger\nt,ft,x,u\n0,0,0,0\n")
+    obj = np.empty(2, dtype=object)
+    obj[0], obj[1] = np.zeros(3), np.zeros(4)
+    np.savez(imp / "o.npz", ft=obj)
+    head = ('subject = "P1"\nfs = 60.0\nmeasurement = 10.0\nplant = { kind = "SI", gain = 1.0 }\n'
+            '[forcing.target]\nharmonics = [1]\namplitudes = [1.0]\n')
+    cols = '[columns]\nf_t = "ft"\nx = "x"\nu = "u"\n'
+    run = '[[runs]]\nfile = "{}"\ncondition = "A"\n'
+    (imp / "sig.toml").write_text(head + cols + 'w = "u"\n' + run.format("c.csv"))
+    (imp / "com.toml").write_text(head + cols + run.format("c.csv"))
+    (imp / "pkl.toml").write_text(head + cols + run.format("o.npz"))
+
     return [
+        # --- analysis import: mappings and recordings as other labs publish them
+        ("import-unknown-signal", A + ["import", str(imp / "sig.toml"), "--out", str(tmp / "i1")], data,
+         ["sig.toml", "columns.w = 'u'", "allowed signals: f_t, f_d, x, u, e"]),
+        ("import-comment-lines", A + ["import", str(imp / "com.toml"), "--out", str(tmp / "i2")], data,
+         ["c.csv", "cannot read as a table", 'format.comment = "#"']),
+        ("import-npz-pickles", A + ["import", str(imp / "pkl.toml"), "--out", str(tmp / "i3")], data,
+         ["o.npz", "object arrays", "allow_pickle = true"]),
         # --- analysis run: run metadata
         ("meta-not-object", A + ["run", run_file("m1.parquet", lambda m: [m])], data,
          ["m1.parquet", "run metadata is a JSON list, not an object"]),

@@ -213,6 +213,13 @@ def _read_table(path: Path, fmt: FileFormat) -> Recording:
     if sep is None:
         raise DataError(f"{path}: format.delimiter = {fmt.delimiter!r}; allowed: "
                         "\",\", \";\", \"\\t\", \" \" (any whitespace)")
+    if fmt.comment is None:
+        with open(path, "rb") as fh:
+            first = fh.readline().lstrip()
+        if first[:1] in (b"#", b"%"):
+            c = first[:1].decode()
+            raise DataError(f"{path}: cannot read as a table: line 1 starts with {c!r} (a comment line?); "
+                            f"set format.comment = \"{c}\" in the mapping")
     try:
         df = pd.read_csv(path, comment=fmt.comment or None, header=0 if fmt.header else None,
                          sep=sep, engine="python" if sep == r"\s+" else "c",
