@@ -330,3 +330,73 @@ def test_bad_mappings_one_line(lab, tmp_path, capsys, old, new, fragments):
     for f in fragments:
         assert f in err[0], (f, err[0])
     assert not (tmp_path / "d").exists()
+
+
+def test_headerless_semicolon_file_with_columns_by_index(lab, tmp_path, capsys):
+    """No header row, ';' between values, columns by index: the same signals as the CSV."""
+    d, ft, fd, trials = lab
+    tr = trials[2]
+    rows = [f"{a:.17g};{b:.17g};{c:.17g};{e:.17g}" for a, b, c, e in zip(tr.f_t, tr.x, tr.u, tr.f_d)]
+    (tmp_path / "r.txt").write_text("\n".join(rows) + "\n")
+    (tmp_path / "m.toml").write_text(L.mapping_head() + (
+        '[format]\nheader = false\ndelimiter = ";"\n'
+        '[columns]\nf_t = { index = 0 }\nx = { index = 1 }\nu = { index = 2 }\nf_d = { index = 3 }\n'
+        '[forcing.target]\n') + L.sine_table(ft) + "[forcing.disturbance]\n" + L.sine_table(fd) +
+        '[[runs]]\nfile = "r.txt"\ncondition = "SI-td"\n')
+    assert main(["import", str(tmp_path / "m.toml"), "--out", str(tmp_path / "d")]) == 0
+    w = _window(_run_files(tmp_path / "d" / "P07")[0])
+    i0, n = int(L.RUN_IN * L.FS), int(L.T * L.FS)
+    for s in ("f_t", "x", "u", "f_d"):
+        np.testing.assert_array_equal(w[s], getattr(tr, s)[i0:i0 + n])     # 17 digits: exact
+
+
+def test_forcing_per_condition_per_run_and_from_the_signal(tmp_path, capsys):
+    """A shipped set named per condition (with a realisation per run), a forcing table of
+    the mapping named per run, and a forcing read off the recorded signal."""
+    from hoid.forcing import load_forcing
+
+    f = load_forcing("bentinck2020")
+    fs = 50.0
+    t = np.arange(int((2.0 + f.base_period) * fs)) / fs
+    ft2, fdist = f.target(2).signal(t), f.disturbance.signal(t)
+    pd.DataFrame({"ft": ft2, "fd": fdist, "x": 0.5 * ft2, "u": 0.2 * ft2}).to_csv(tmp_path / "b.csv", index=False)
+    own = L.forcing()[0]
+    t2 = np.arange(int((L.RUN_IN + L.T) * L.FS)) / L.FS
+    pd.DataFrame({"ft": own.signal(t2), "fd": 0 * t2, "x": 0 * t2, "u": 0 * t2}).to_csv(tmp_path / "o.csv", index=False)
+    mapping = (f'subject = "P2"\nfs = {fs}\nrun_in = 2.0\nmeasurement = {f.base_period}\n'
+               'plant = { kind = "SI", gain = 1.0 }\n'
+               '[columns]\nf_t = "ft"\nf_d = "fd"\nx = "x"\nu = "u"\n'
+               '[conditions.B]\nforcing = "bentinck2020"\n'
+               '[[runs]]\nfile = "b.csv"\ncondition = "B"\nrealisation = 2\n')
+    (tmp_path / "b.toml").write_text(mapping)
+    assert main(["import", str(tmp_path / "b.toml"), "--out", str(tmp_path / "d")]) == 0
+    meta = read_run(_run_files(tmp_path / "d" / "P2")[0]).meta
+    assert meta["forcing"]["target"]["name"] == "bentinck2020:target"
+    assert meta["forcing"]["target"]["realisation"] == 2
+    np.testing.assert_allclose(meta["forcing"]["target"]["phase"], f.target(2).phases)
+    assert meta["forcing"]["disturbance"]["harmonics"] == list(map(int, f.disturbance.harmonics))
+    assert meta["extra"]["import"]["forcing_from"] == "bentinck2020"
+    # a table of the mapping, named per run; and the same forcing read off the signal
+    head = L.mapping_head("P3") + '[columns]\nf_t = "ft"\nx = "x"\nu = "u"\n'
+    (tmp_path / "o.toml").write_text(
+        head + "[forcing.sets.lab]\ntarget = { " + L.sine_table(own).strip().replace("\n", ", ") + " }\n"
+        + "[forcing.target]\nfrom_signal = true\n"
+        + '[[runs]]\nfile = "o.csv"\ncondition = "A"\nforcing = "lab"\n'
+        + '[[runs]]\nfile = "o.csv"\ncondition = "A"\nrun_id = "again, from the signal"\n')
+    # the second entry is the same file: a duplicate by checksum (one line), not imported twice
+    assert main(["import", str(tmp_path / "o.toml"), "--out", str(tmp_path / "d")]) == 0
+    assert "same source file checksum" in capsys.readouterr().err
+    assert main(["import", str(tmp_path / "o.toml"), "--out", str(tmp_path / "e"), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "forcing lab: f_t ok" in out
+    # from the signal alone
+    (tmp_path / "s.toml").write_text(head + "[forcing.target]\nfrom_signal = true\n"
+                                     + '[[runs]]\nfile = "o.csv"\ncondition = "A"\n')
+    assert main(["import", str(tmp_path / "s.toml"), "--out", str(tmp_path / "s")]) == 0
+    m = read_run(_run_files(tmp_path / "s" / "P3")[0]).meta["forcing"]["target"]
+    assert m["harmonics"] == list(map(int, own.harmonics))
+    # the window starts at run_in = 5 s: phases there are φ + ω·5 (sine form)
+    w = 2 * np.pi * np.asarray(own.harmonics) / L.T
+    ph = np.angle(np.exp(1j * (np.asarray(own.phases) + w * L.RUN_IN)))
+    np.testing.assert_allclose(np.angle(np.exp(1j * np.asarray(m["phase"]))), ph, atol=1e-9)
+    np.testing.assert_allclose(m["amplitude"], own.amplitudes, rtol=1e-9)
