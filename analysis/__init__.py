@@ -2,7 +2,7 @@
 fits, reports, cohorts.
 
 Imports :mod:`hoid` and :mod:`experiment.runfile` only.  User guide: ``docs/analysis.md``;
-the command line is ``python -m analysis {run,subject,batch,demo,import,bench}``.
+the command line is ``python -m analysis {run,subject,batch,demo,import,export,bench}``.
 
 The public names below are importable from ``analysis`` directly (loaded on first use);
 everything else is reached through its module, and names that start with ``_`` are
@@ -21,8 +21,8 @@ Outputs (:mod:`analysis.output`, :mod:`analysis.tables`)
     ``write_outputs``, ``subject_tables``.
 Cohorts on Dask (:mod:`analysis.batch`, :mod:`analysis.stats`)
     ``run_batch``, ``compare_conditions``.
-Other recordings (:mod:`analysis.importing`)
-    ``import_recordings``.
+Other labs' recordings in, results out (:mod:`analysis.importing`, :mod:`analysis.export`)
+    ``import_recordings``, ``plan_import``, ``export_subject``.
 """
 
 from __future__ import annotations
@@ -44,6 +44,8 @@ _PUBLIC: dict[str, str] = {
     "run_batch": "analysis.batch",
     "compare_conditions": "analysis.stats",
     "import_recordings": "analysis.importing",
+    "plan_import": "analysis.importing",
+    "export_subject": "analysis.export",
 }
 
 __all__ = list(_PUBLIC)
