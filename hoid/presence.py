@@ -316,6 +316,7 @@ def check_forcing(signals: Mapping[str, np.ndarray], *, fs: float, run_in: float
                                   match, res.undeclared)
             what = "target" if sig == "f_t" else "disturbance"
             raise DataError(f"{where}: the declared {what} forcing is not in the recording "
-                            f"(window {run_in:g}-{run_in + measurement:g} s): {res.text()}")
+                            f"(window {run_in:g}-{run_in + measurement:g} s): {res.text()}"
+                            + ("" if match else "; no repeating forcing found in the recording"))
         out.append(res)
     return out
