@@ -1,4 +1,4 @@
-"""Command line: ``python -m analysis {run,subject,batch,demo}``.
+"""Command line: ``python -m analysis {run,subject,batch,demo,import,export,bench}``.
 
 * ``run FILE`` — a quick look at one run file (validation, variances, noise ratio,
   closed-loop DF, crossover).

@@ -11,7 +11,7 @@ options as ``analysis subject``) and writes ``OUT/<subject>/export/``:
       S.conditions{j}    .name .plant_num .plant_den .preview_time .n_runs .files
                          .freq  .k_t .omega_t .k_d .omega_d .k_n .omega_n, .t/.d/.n coefficients
                                 (complex, averaged; .per_run_* with one row per run)
-                         .dfs.<H_cl_t ...>  .omega .H (complex) .sigma
+                         .dfs.<H_cl_t ...>  .omega .H (complex) .sigma .per_run (a row per run)
                          .summary           one field per column of the summary table
                          .fits{k}           .method .status .message .params .stderr .vaf
                                             .omega_c_t .phase_margin_t .omega_c_d .phase_margin_d
@@ -162,10 +162,11 @@ def mat_struct(res, runs, tables: dict[str, pd.DataFrame]) -> dict[str, Any]:
                 if fd.per_run is not None:
                     freq[f"per_run_{sig}_{s}"] = fd.per_run[s][sig]
         dfs = {}
-        for n in c.dfs.values:
+        for n in c.dfs.names:
             resp = c.dfs.response(n)
-            dfs[_field(n)] = {"omega": resp.omega, "H": resp.H,
-                              "sigma": c.dfs.sigma.get(n, np.full(resp.H.shape, np.nan))}
+            dfs[_field(n)] = {"omega": resp.omega, "H": resp.H, "sigma": c.dfs.sigma_at(n)}
+            if n in c.dfs.per_run:
+                dfs[_field(n)]["per_run"] = c.dfs.per_run[n].H
         row = summary[summary["condition"] == c.condition]
         srow = {_field(k): (str(v) if not isinstance(v, (int, float, np.number, bool, np.bool_)) else v)
                 for k, v in (row.iloc[0].to_dict().items() if len(row) else [])}

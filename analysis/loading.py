@@ -13,8 +13,8 @@ with one :class:`hoid.errors.DataError` that names the file and the fault:
 * too short for run-in + measurement, or a measurement time that is not one base period
   of the forcing functions;
 * a declared forcing that is not in the recorded ``f_t``/``f_d``
-  (:func:`hoid.presence.check_forcing`: the refusal names the best-matching base period
-  and harmonics), so that no DF is computed at harmonics without power.
+  (:func:`hoid.frequency.presence.check_forcing`: the refusal names the best-matching
+  base period and harmonics), so that no DF is computed at harmonics without power.
 
 Runs whose status is not ``complete`` (``partial``/``aborted``/``invalid``) are skipped
 with an :class:`IncompleteRunWarning` unless ``include_incomplete=True``.
@@ -34,7 +34,7 @@ from experiment.runfile import read_manifest, read_run
 from hoid.errors import DataError
 from hoid.frequency.data import FrequencyData
 from hoid.models.plants import ControlledElement
-from hoid.presence import check_forcing
+from hoid.frequency.presence import check_forcing
 
 __all__ = [
     "IncompleteRunWarning",

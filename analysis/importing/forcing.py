@@ -80,7 +80,7 @@ def _numbers(v: Any, rec: Recording, trial: int | None, key: str, where: str, ki
 def _sines(t: Mapping[str, Any], which: str, label: str, m: ImportMapping, run: RunSpec,
            rec: Recording, signals: Mapping[str, np.ndarray], fs: float, where: str) -> dict[str, Any]:
     from hoid.forcing import load_forcing
-    from hoid.spectral import fourier_coefficients
+    from hoid.frequency.spectral import fourier_coefficients
 
     T = m.measurement
     key = f"forcing.{which}" if label == "mapping" else f"forcing.sets.{label}.{which}"
@@ -109,7 +109,7 @@ def _sines(t: Mapping[str, Any], which: str, label: str, m: ImportMapping, run: 
         h, a, p = np.asarray(ms.harmonics), np.asarray(ms.amplitudes, float), np.asarray(ms.phases, float)
         name = s.name
     elif t.get("from_signal"):
-        from hoid.presence import recorded_lines
+        from hoid.frequency.presence import recorded_lines
 
         sig = "f_t" if which == "target" else "f_d"
         if sig not in signals:

@@ -1,8 +1,8 @@
 """An import: every trial of a mapping checked, then written; imports add, never replace.
 
 :func:`plan_import` reads every file, aligns and checks the signals, resolves the
-forcing and checks it against the recording (:func:`hoid.presence.check_forcing`), and
-returns one :class:`PlannedRun` per trial without writing anything (``--dry-run`` prints
+forcing and checks it against the recording
+(:func:`hoid.frequency.presence.check_forcing`), and returns one :class:`PlannedRun` per trial without writing anything (``--dry-run`` prints
 them).  :func:`import_recordings` then writes the run files and merges them into the
 subject's session manifest: runs already there stay, new runs get the next run indices,
 and a trial imported before — the same source-file checksum and trial, or the same
@@ -97,7 +97,7 @@ def _expand(m: ImportMapping, recs: dict[Path, Recording]) -> list[tuple[RunSpec
 
 
 def _plan_one(m: ImportMapping, spec: RunSpec, src: Path, rec: Recording, sha: str) -> PlannedRun:
-    from hoid.presence import check_forcing
+    from hoid.frequency.presence import check_forcing
 
     label = f"{spec.file}" + (f" trial {spec.trial}" if spec.trial is not None else "")
     where = f"{src} ({m.path.name} runs[{spec.position}]" + (f", trial {spec.trial})" if spec.trial else ")")

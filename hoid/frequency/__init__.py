@@ -18,6 +18,9 @@ Modules
     objects, with the one DF-spread definition (Paper II Eqs. 10–11).
 :mod:`hoid.frequency.spread`
     The DF-spread formula and its SNR weights ρ (Paper II Eqs. 10–11).
+:mod:`hoid.frequency.presence`
+    Whether the declared forcing is in a recording (power at the declared harmonics
+    against the neighbouring bins), and the best-matching base period and harmonics.
 :mod:`hoid.frequency.umethod`
     The U-method terms ``U, F_t, −X`` (Paper II Eq. 8) and the one VAF of a fitted
     model (Eq. 15).

@@ -51,7 +51,7 @@ def test_mat_file_loads_in_scipy_and_matches_the_tables(exported):
     assert c["name"] == "SI-td" and c["n_runs"] == 2
     np.testing.assert_array_equal(c["plant_den"], [1.0, 0.0])
     dfs = pd.read_parquet(ex / "dfs.parquet")
-    for name in ("H_cl_t", "H_ol_d", "H_ox_d"):
+    for name in ("H_cl_t", "H_ol_d", "H_ox"):
         rows = dfs[dfs["df"] == name]
         np.testing.assert_array_equal(c["dfs"][name]["H"], rows["re"] + 1j * rows["im"])
         np.testing.assert_array_equal(c["dfs"][name]["omega"], rows["omega"])
@@ -113,7 +113,7 @@ def test_python_control_objects_of_a_fit(exported):
     assert pm == pytest.approx(fit.margins_d.phase_margin, abs=1e-4)
     # the measured DF as FRD at its 11 frequencies
     m = measured_frd(c, "H_ol_d")
-    np.testing.assert_array_equal(m.omega, np.sort(c.dfs.omega["H_ol_d"]))
+    np.testing.assert_array_equal(m.omega, c.dfs.response("H_ol_d").omega)
 
 
 def test_export_refuses_a_bad_format(tmp_path, capsys):

@@ -7,7 +7,7 @@ import pytest
 
 from hoid.errors import DataError
 from hoid.forcing import load_forcing
-from hoid.presence import MIN_COVERAGE, MIN_RATIO_DB, best_match, check_forcing, forcing_presence
+from hoid.frequency.presence import MIN_COVERAGE, MIN_RATIO_DB, best_match, check_forcing, forcing_presence
 
 FS = 100.0
 

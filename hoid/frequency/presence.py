@@ -5,7 +5,7 @@ by the forcing signal's Fourier coefficients there (Paper II Sec. IV-B5).  When 
 declared harmonics are not those of the recorded forcing (a wrong base period, a wrong
 list, a measurement window that is not one base period), those coefficients are noise
 and the DFs are absurd (``|H|`` of 1e15).  This module checks, with the suite's one DFT
-(:mod:`hoid.spectral`), that each declared harmonic of a recorded forcing signal carries
+(:mod:`hoid.frequency.spectral`), that each declared harmonic of a recorded forcing signal carries
 power well above its neighbouring bins and that the declared harmonics hold the
 signal's variance; when they do not, it finds the base period and harmonics that fit the
 recording best, so that the refusal can name them.
@@ -25,7 +25,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from hoid.errors import DataError
-from hoid.spectral import all_coefficients, bin_power
+from hoid.frequency.spectral import all_coefficients, bin_power
 
 __all__ = ["ForcingPresence", "ForcingMatch", "forcing_presence", "best_match", "check_forcing",
            "recorded_lines",
