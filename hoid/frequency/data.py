@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from hoid.errors import DataError
+from hoid.errors import DataError, check_option
 from hoid.models.plants import ControlledElement
 from hoid.frequency.spectral import all_coefficients, highest_harmonic
 
@@ -147,10 +147,8 @@ class FrequencyData:
 
     def coef(self, signal: str, which: str, *, run: int | None = None) -> np.ndarray:
         """Coefficients of ``signal`` at set ``which``; ``run`` selects one run."""
-        if signal not in SIGNALS:
-            raise DataError(f"unknown signal {signal!r}; choose one of {SIGNALS}")
-        if which not in SETS:
-            raise DataError(f"unknown frequency set {which!r}; choose one of {SETS}")
+        check_option("signal", signal, SIGNALS)
+        check_option("frequency set", which, SETS)
         if run is None:
             return self.coefs[which][signal]
         if self.per_run is None:

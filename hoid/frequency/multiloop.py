@@ -26,7 +26,7 @@ from typing import Literal
 
 import numpy as np
 
-from hoid.errors import DataError, ParameterError
+from hoid.errors import DataError, check_option
 
 __all__ = ["multiloop_fc", "interpolate_coefficients"]
 
@@ -53,8 +53,7 @@ def interpolate_coefficients(omega_from: np.ndarray, values: np.ndarray, omega_t
     -------
     ndarray complex (..., k)
     """
-    if interpolation not in ("linear", "polar"):
-        raise ParameterError(f"interpolation={interpolation!r} is not allowed; choose 'linear' or 'polar'")
+    check_option("interpolation", interpolation, ("linear", "polar"))
     values = np.asarray(values, dtype=complex)
 
     def interp(v):

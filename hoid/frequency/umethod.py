@@ -14,7 +14,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 
-from hoid.errors import ParameterError
+from hoid.errors import check_option
 from hoid.metrics import vaf
 
 __all__ = ["u_terms", "vaf_of"]
@@ -62,10 +62,8 @@ def vaf_of(data, model, theta, *, frequencies: Literal["forcing", "all"] = "all"
     sets = ["t"] + (["d"] if data.has_disturbance else [])
     if omega_max is None:
         omega_max = float(max(np.max(data.omega(s)) for s in sets))
-    if frequencies == "all":
+    if check_option("vaf frequencies", frequencies, ("forcing", "all")) == "all":
         sets = sets + ["n"]
-    elif frequencies != "forcing":
-        raise ParameterError(f"vaf frequencies={frequencies!r}; choose 'forcing' or 'all'")
     r = u_terms(data, sets, omega_max)
     theta = np.asarray(theta, dtype=float)
     Umod = model.H_oe(r["omega"], theta) * (model.H_op(r["omega"], theta) * r["a"] + r["b"])

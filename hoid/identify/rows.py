@@ -33,7 +33,7 @@ from typing import Literal
 
 import numpy as np
 
-from hoid.errors import DataError, ParameterError
+from hoid.errors import DataError, ParameterError, check_option
 from hoid.frequency.multiloop import multiloop_fc
 from hoid.frequency.umethod import u_terms
 from hoid.identify.cost import KINDS, CostRows
@@ -137,8 +137,7 @@ def _oldf_rows(data, interpolation: str, wb: float) -> tuple[np.ndarray, ...]:
 def build_rows(method: str, data, *, weights=None, omega_max: float | None = None,
                interpolation: Literal["linear", "polar"] = "linear") -> CostRows:
     """The cost rows of ``method`` on ``data`` (see the module table)."""
-    if method not in METHODS:
-        raise ParameterError(f"unknown NM method {method!r}; valid: {', '.join(METHODS)}")
+    check_option("NM method", method, METHODS)
     info = METHODS[method]
     if info.needs_disturbance and not data.has_disturbance:
         raise DataError(f"{method} needs data with a disturbance forcing function f_d (two forcing "

@@ -17,7 +17,7 @@ from typing import Literal
 
 import numpy as np
 
-from hoid.errors import ParameterError
+from hoid.errors import check_option
 from hoid.identify.cost import CostRows, RowCost
 from hoid.models.operator import PreviewModel
 
@@ -35,8 +35,7 @@ class Cost(RowCost):
 
     def __init__(self, model: PreviewModel, rows: CostRows,
                  backend: Literal["compiled", "numpy"] = "compiled") -> None:
-        if backend not in ("compiled", "numpy"):
-            raise ParameterError(f"backend={backend!r} is not allowed; choose 'compiled' or 'numpy'")
+        check_option("backend", backend, ("compiled", "numpy"))
         super().__init__(model, rows)
         self.backend = backend
         self._slot = np.array([model.names.index(s) if s in model.names else -1 for s in _SLOTS],

@@ -18,7 +18,7 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Literal, Mapping, Sequence
 
-from hoid.errors import DataError, ParameterError
+from hoid.errors import DataError, check_option
 from hoid.frequency.umethod import vaf_of
 from hoid.identify.bounds import BOUNDS_SOURCE, task_spec
 from hoid.identify.registry import keyword_options, register
@@ -92,8 +92,7 @@ def identify(method: str, data, *, starts: int = 100, seed: int | None = 0, weig
     vaf_frequencies : {"all", "forcing"}
         Frequencies of the reported VAF.
     """
-    if method not in METHODS:
-        raise ParameterError(f"unknown NM method {method!r}; valid: {', '.join(METHODS)}")
+    check_option("NM method", method, METHODS)
     t0 = time.perf_counter()
     model = default_model(data) if model is None else model
     spec = task_spec(model.spec, getattr(data, "preview_time", None), bounds)

@@ -197,5 +197,5 @@ def test_bad_data_and_bounds_errors(clean):
                  x0=reference_case("DI")[2])
     with pytest.raises(ParameterError, match="lower < upper"):
         identify("U2_td", clean["DI"], bounds={"tau_v": (0.3, 0.2)})
-    with pytest.raises(ParameterError, match="unknown NM method 'U2'"):
+    with pytest.raises(ParameterError, match="NM method='U2' is not allowed"):
         identify("U2", clean["DI"])
