@@ -53,9 +53,10 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="also use runs whose status is partial/aborted/invalid")
     p.add_argument("--ssid-density", type=int, default=None,
                    help="SSID candidate-pool density (default: the coarse analysis default)")
-    p.add_argument("--operator-model", choices=["gain", "SI", "DI"], default=None,
-                   help="operator equalisation to fit when the plant is not a gain, 1/s or 1/s^2 "
-                        "(default: the runs' metadata extra.operator_model)")
+    p.add_argument("--operator-model", metavar="KIND", default=None,
+                   help="operator equalisation to fit when the plant is not a gain, 1/s or 1/s^2: "
+                        "a standard plant kind, gain, SI or DI (hoid.models.plants.OPERATOR_PLANT_KINDS; "
+                        "default: the runs' metadata extra.operator_model)")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -138,7 +139,10 @@ def _options(a) -> dict:
     if a.ssid_density is not None:
         opts["method_options"] = {"SSID": {"density": a.ssid_density}}
     if a.operator_model:
-        opts["operator_model"] = a.operator_model
+        from hoid.errors import check_option
+        from hoid.models.plants import OPERATOR_PLANT_KINDS
+
+        opts["operator_model"] = check_option("--operator-model", a.operator_model, OPERATOR_PLANT_KINDS)
     return opts
 
 
