@@ -304,6 +304,41 @@ def _reference_runs(fz_scalar: Callable[[np.ndarray], float], sims: np.ndarray, 
     return xs, fs, nit, conv, nfev
 
 
+def _runner(cost, tr: BoxTransform, implementation: str, engine: str, threads: int,
+            fz: Callable, fz_scalar: Callable):
+    """The engine that runs a stack of simplices, ``run(simplices, xatol, fatol, maxiter)
+    -> (x, f, nit, converged, nfev)``, and its name (compiled, batch or scipy)."""
+    compiled = getattr(cost, "nm_runner", None)
+    compiled = compiled(tr.lower, tr.upper, threads) if (compiled and implementation == "fast"
+                                                and engine in ("auto", "compiled")) else None
+    if engine == "compiled" and compiled is None and implementation == "fast":
+        raise ParameterError("engine='compiled' needs a cost with a compiled backend "
+                             "(hoid.nm.cost.Cost(..., backend='compiled'))")
+    if compiled is not None:
+        return compiled, "compiled"
+    if implementation == "fast":
+        return (lambda s, xa, fa, mi: nelder_mead_batch(fz, s, xatol=xa, fatol=fa, maxiter=mi)), "batch"
+    return (lambda s, xa, fa, mi: _reference_runs(fz_scalar, s, xatol=xa, fatol=fa, maxiter=mi)), "scipy"
+
+
+def _polish(run: Callable, zbest: np.ndarray, fbest: float, cbest: bool, *, rounds: int,
+            step: float, xatol: float, fatol: float, maxiter: int):
+    """Restart from the best start with a fresh, smaller simplex (edge ``step`` in ``z``)
+    until the cost stops decreasing; returns ``(z, f, converged, nfev)``."""
+    nfev = 0
+    for _ in range(rounds):
+        s = _initial_simplices(zbest[None, :], step)
+        px, pf, _, pc, pn = run(s, xatol, fatol, maxiter)
+        nfev += pn
+        if not pf[0] < fbest:
+            break
+        improved = fbest - pf[0]
+        zbest, fbest, cbest = px[0].copy(), float(pf[0]), bool(pc[0]) or cbest
+        if improved <= 1e-12 * max(abs(fbest), 1e-300):
+            break
+    return zbest, fbest, cbest, nfev
+
+
 def multistart_nm(cost: BatchCost, lower: Sequence[float], upper: Sequence[float], *,
                   names: Sequence[str] | None = None, starts: int = 100,
                   seed: int | None = 0, x0: np.ndarray | None = None,
@@ -383,37 +418,16 @@ def multistart_nm(cost: BatchCost, lower: Sequence[float], upper: Sequence[float
 
     t0 = time.perf_counter()
     sims = _initial_simplices(tr.to_z(theta0), initial_step)
-    compiled = getattr(cost, "nm_runner", None)
-    compiled = compiled(tr.lower, tr.upper, threads) if (compiled and implementation == "fast"
-                                                and engine in ("auto", "compiled")) else None
-    if engine == "compiled" and compiled is None and implementation == "fast":
-        raise ParameterError("engine='compiled' needs a cost with a compiled backend "
-                             "(hoid.nm.cost.Cost(..., backend='compiled'))")
-    if compiled is not None:
-        run = compiled
-        engine_used = "compiled"
-    elif implementation == "fast":
-        run = lambda s, xa, fa, mi: nelder_mead_batch(fz, s, xatol=xa, fatol=fa, maxiter=mi)  # noqa: E731
-        engine_used = "batch"
-    else:
-        run = lambda s, xa, fa, mi: _reference_runs(fz_scalar, s, xatol=xa, fatol=fa, maxiter=mi)  # noqa: E731
-        engine_used = "scipy"
+    run, engine_used = _runner(cost, tr, implementation, engine, threads, fz, fz_scalar)
     xs, fs, nit, conv, nfev = run(sims, xatol, fatol, maxiter)
     best = int(np.argmin(fs))
     zbest, fbest, cbest = xs[best].copy(), float(fs[best]), bool(conv[best])
     msg = f"{int(conv.sum())}/{conv.size} starts converged (xatol={xatol:g}, fatol={fatol:g}, maxiter={maxiter})"
     if polish:
-        # restarts with a fresh, smaller simplex until the cost stops decreasing
-        for _ in range(int(polish_rounds)):
-            s = _initial_simplices(zbest[None, :], initial_step * 0.1)
-            px, pf, _, pc, pn = run(s, polish_xatol, polish_fatol, maxiter)
-            nfev += pn
-            if not pf[0] < fbest:
-                break
-            improved = fbest - pf[0]
-            zbest, fbest, cbest = px[0].copy(), float(pf[0]), bool(pc[0]) or cbest
-            if improved <= 1e-12 * max(abs(fbest), 1e-300):
-                break
+        zbest, fbest, cbest, pn = _polish(run, zbest, fbest, cbest, rounds=int(polish_rounds),
+                                          step=initial_step * 0.1, xatol=polish_xatol,
+                                          fatol=polish_fatol, maxiter=maxiter)
+        nfev += pn
         msg += "; best start polished"
     wall = time.perf_counter() - t0
     return MultiStartResult(
