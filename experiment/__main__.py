@@ -90,6 +90,9 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--reconnect-timeout", type=float, metavar="S",
                    help="s to wait for a lost joystick before stopping (default: forever; 0 headless)")
     s.add_argument("--seed", type=int, help="session seed (virtual operator remnant)")
+    s.add_argument("--lsl", action="store_true",
+                   help="publish LSL markers and the control signal (needs manctl[lsl]; "
+                   "also [lsl] enabled = true in the lab config)")
     s.add_argument("--quiet", action="store_true", help="no per-run lines")
 
     pl = _sub(sub, "plan", "print the planned session of a subject (order, runs, rule, time)",
@@ -191,7 +194,7 @@ def _session(a) -> int:
         opts = SessionOptions(Path(a.data_dir), a.subject, input_kind=a.input,
                               headless=a.headless, fast=a.fast, resume=a.resume, config=cfg,
                               seed=a.seed, reconnect_timeout=a.reconnect_timeout,
-                              order_row=a.order_row, calibration_file=a.calibration,
+                              order_row=a.order_row, calibration_file=a.calibration, lsl=a.lsl,
                               log=(lambda s: None) if a.quiet else (lambda s: print(s, flush=True)))
     except ParameterError as exc:
         raise _Usage(str(exc)) from None

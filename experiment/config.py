@@ -37,6 +37,14 @@ it describes the actual screen.
                               # subject's window) or "terminal" (the terminal that
                               # started the session; the subject sees "please wait")
 
+    [lsl]
+    enabled = false           # Lab Streaming Layer outlets (pip install "manctl[lsl]";
+                              # --lsl turns them on too); see docs/experiment.md
+    prefix = "manctl"         # stream names: <prefix>-markers, <prefix>-signal
+    record = []               # names (glob patterns) of other streams recorded into a
+                              # Parquet sidecar per run, e.g. ["EMG*"]
+    wait_s = 0.0              # s to wait at the start for a recorder to take the marker stream
+
     [timing]
     spin_s = 0.0005           # last part of each control-step wait spent spinning
     priority = "fifo"         # SCHED_FIFO real-time priority for the control thread
@@ -60,7 +68,7 @@ from typing import Any, Mapping
 from hoid.errors import ParameterError
 
 __all__ = ["DisplayConfig", "JoystickConfig", "KeyboardConfig", "MouseConfig", "ConsoleConfig",
-           "LocalConfig", "load_config", "CONSOLES"]
+           "LslConfig", "LocalConfig", "load_config", "CONSOLES"]
 
 #: where the researcher's screens (decisions, menus) are shown
 CONSOLES = ("screen", "terminal")
@@ -70,10 +78,12 @@ _KINDS = {"index": "int", "width_px": "int", "height_px": "int", "fullscreen": "
           "screen_width_in": "number", "orientation": "str", "time_scale_in_per_s": "number",
           "refresh_hz": "number", "axis": "int", "sign": "int", "gain": "number",
           "dead_zone": "number", "name": "str", "tau": "number", "researcher": "str",
-          "spin_s": "number", "priority": "str"}
+          "spin_s": "number", "priority": "str", "enabled": "bool", "prefix": "str",
+          "record": "list", "wait_s": "number"}
 _ALLOWED = {"int": "an integer (e.g. 1920; not 1920.7 or \"1920\")",
             "bool": "true or false (a TOML boolean; not \"no\", \"yes\", 0 or 1)",
-            "number": "a finite number (e.g. 20.9)", "str": "a string"}
+            "number": "a finite number (e.g. 20.9)", "str": "a string",
+            "list": "a list of strings (e.g. [\"EMG*\"])"}
 
 
 def _typed(where: str, key: str, value: Any) -> Any:
@@ -83,7 +93,8 @@ def _typed(where: str, key: str, value: Any) -> Any:
           "bool": isinstance(value, bool),
           "number": (isinstance(value, (int, float)) and not isinstance(value, bool)
                      and math.isfinite(value)),
-          "str": isinstance(value, str)}[kind]
+          "str": isinstance(value, str),
+          "list": isinstance(value, list) and all(isinstance(v, str) for v in value)}[kind]
     if not ok:
         raise ParameterError(f"{where}: {key}={value!r} is invalid; allowed: {_ALLOWED[kind]}")
     return float(value) if kind == "number" else value
@@ -166,12 +177,36 @@ class ConsoleConfig:
 
 
 @dataclass(frozen=True)
+class LslConfig:
+    """Lab Streaming Layer outlets and inlet recording (:mod:`experiment.lsl`)."""
+
+    enabled: bool = False
+    prefix: str = "manctl"
+    record: tuple[str, ...] = ()
+    wait_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.prefix, str) or not self.prefix or not all(
+                c.isalnum() or c in "-_." for c in self.prefix):
+            raise ParameterError(f"[lsl] prefix={self.prefix!r} is invalid; allowed: letters, "
+                                 "digits, '-', '_', '.'")
+        rec = self.record
+        if not isinstance(rec, (list, tuple)) or not all(isinstance(r, str) and r for r in rec):
+            raise ParameterError(f"[lsl] record={rec!r} is invalid; allowed: a list of stream "
+                                 "names or glob patterns, e.g. [\"EMG*\"]")
+        object.__setattr__(self, "record", tuple(rec))
+        if not 0 <= self.wait_s <= 600:
+            raise ParameterError(f"[lsl] wait_s={self.wait_s!r} is invalid; allowed: 0 to 600 s")
+
+
+@dataclass(frozen=True)
 class LocalConfig:
     display: DisplayConfig = field(default_factory=DisplayConfig)
     joystick: JoystickConfig = field(default_factory=JoystickConfig)
     keyboard: KeyboardConfig = field(default_factory=KeyboardConfig)
     mouse: MouseConfig = field(default_factory=MouseConfig)
     console: ConsoleConfig = field(default_factory=ConsoleConfig)
+    lsl: LslConfig = field(default_factory=LslConfig)
     spin_s: float = 0.0005
     priority: str = "fifo"  # measured: 0 missed steps vs 12 at "normal" (docs/benchmarks.md)
     source: str | None = None
@@ -182,7 +217,7 @@ class LocalConfig:
         return self.source is not None
 
 
-_TABLES = ("display", "joystick", "keyboard", "mouse", "console", "timing")
+_TABLES = ("display", "joystick", "keyboard", "mouse", "console", "lsl", "timing")
 
 
 def _section(cls, table: Any, where: str, file: str):
@@ -251,6 +286,7 @@ def load_config(path: str | os.PathLike | None = None,
         keyboard=_section(KeyboardConfig, data.get("keyboard", {}), f"{file} [keyboard]", file),
         mouse=_section(MouseConfig, data.get("mouse", {}), f"{file} [mouse]", file),
         console=_section(ConsoleConfig, data.get("console", {}), f"{file} [console]", file),
+        lsl=_section(LslConfig, data.get("lsl", {}), f"{file} [lsl]", file),
         source=source,
     )
     timing = data.get("timing", {})

@@ -19,22 +19,24 @@ Shared state of a run (a float64 array of :data:`N_STATE`; indices below): the w
 side sets ``T0``/``T0_UNIX`` and ``GO``; the control loop publishes ``READY``,
 ``K_DONE``, ``CONFIRM`` (Esc confirmation shown) and ``DONE``, and obeys ``STOP``
 (:data:`STOP_IO`: the journal could not be written; :data:`STOP_WINDOW`: the window
-process failed).
+process failed); with an LSL signal outlet, ``LSL_FIRST``/``LSL_LAST`` hold
+``local_clock()`` at the first and last step (:mod:`experiment.lsl`).
 """
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from experiment.plant import PlantStepper
 
 __all__ = ["ControlStep", "StopRun", "CONTROL_COLUMNS", "N_STATE", "READY", "GO", "T0",
-           "T0_UNIX", "K_DONE", "CONFIRM", "DONE", "STOP", "STOP_IO", "STOP_WINDOW"]
+           "T0_UNIX", "K_DONE", "CONFIRM", "DONE", "STOP", "STOP_IO", "STOP_WINDOW",
+           "LSL_FIRST", "LSL_LAST"]
 
-READY, GO, T0, T0_UNIX, K_DONE, CONFIRM, DONE, STOP = range(8)
-N_STATE = 8
+READY, GO, T0, T0_UNIX, K_DONE, CONFIRM, DONE, STOP, LSL_FIRST, LSL_LAST = range(10)
+N_STATE = 10
 STOP_IO, STOP_WINDOW = 1.0, 2.0
 _STOP_REASONS = {STOP_IO: "the run's journal could not be written",
                  STOP_WINDOW: "stopped by the window process"}
@@ -83,16 +85,21 @@ class ControlStep:
         The arrays of :data:`CONTROL_COLUMNS`, in that order, each of the run's length.
     state : numpy.ndarray
         The run's shared state (module docstring).
+    signal : callable, optional
+        Called with ``(k, f_t, f_d, x, u, e)`` after the step's row is stored
+        (:class:`experiment.lsl.SignalPusher`).
     """
 
     def __init__(self, plant: Any, fs: float, device: Any, ft: np.ndarray, fd: np.ndarray,
-                 n_prev: int, cols: Sequence[np.ndarray], state: np.ndarray):
+                 n_prev: int, cols: Sequence[np.ndarray], state: np.ndarray,
+                 signal: Callable[..., None] | None = None):
         stepper = PlantStepper(plant, fs)
         self._peek, self._step = stepper.peek, stepper.step
         self._read, self._handle = device.read, device.handle_event
         self._ft, self._fd, self._n_prev = ft, fd, n_prev
         self._c_u, self._c_x, self._c_e, self._c_raw, self._c_w, self._c_l = cols
         self._state = state
+        self._signal = signal
         self._keys: _Keys | None = None
         #: the Esc confirmation is being asked
         self.confirming = False
@@ -132,11 +139,13 @@ class ControlStep:
         x = self._step(u + self._fd[k])
         self._c_u[k] = u
         self._c_x[k] = x
-        self._c_e[k] = ft[k] - x
+        e = self._c_e[k] = ft[k] - x
         self._c_raw[k] = raw
         self._c_w[k] = t_wall
         self._c_l[k] = late
         self._state[K_DONE] = k + 1
+        if self._signal is not None:  # after the hand-off: the row is never held up
+            self._signal(k, ft[k], self._fd[k], x, u, e)
         return x
 
     def _load_keys(self) -> _Keys:

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from hoid.errors import DataError
 from hoid.names import safe_path
@@ -46,12 +46,22 @@ class Manifest:
     ``decision``, ``continue_until``), ``runs`` (list: see :meth:`add_run`; a run with
     status ``timing`` also holds its ``timing_verdict``), ``breaks`` (list), ``events``
     (list of ``{utc, what}``; ``stopped`` events give the ``reason``: ``window closed``,
-    ``SIGTERM``, ``researcher quit``, ``joystick not reconnected``, ``stop_after_runs``).
+    ``SIGTERM``, ``researcher quit``, ``joystick not reconnected``, ``stop_after_runs``;
+    ``joystick lost`` and ``joystick reconnected`` between runs).  With LSL recording
+    (``[lsl] record``) a run record lists its sidecar files in ``lsl_sidecars``.
     """
 
     def __init__(self, path: Path, data: dict[str, Any]):
         self.path = Path(path)
         self.data = data
+        #: called as ``listener(kind, record, manifest)`` for every record added (``event``,
+        #: ``break``, ``run start``, ``run end``) before it is saved: the LSL markers
+        #: (:class:`experiment.lsl.LslSession`) are the manifest's own events
+        self.listener: Callable[[str, dict[str, Any], "Manifest"], None] | None = None
+
+    def _tell(self, kind: str, rec: dict[str, Any]) -> None:
+        if self.listener is not None:
+            self.listener(kind, rec, self)
 
     # ------------------------------------------------------------------ lifecycle
     @classmethod
@@ -94,7 +104,15 @@ class Manifest:
                                                  allow_nan=True).encode())
 
     def event(self, what: str, **kw: Any) -> None:
-        self.data["events"].append({"utc": utc_now(), "what": what, **kw})
+        rec = {"utc": utc_now(), "what": what, **kw}
+        self._tell("event", rec)
+        self.data["events"].append(rec)
+
+    def add_break(self, **fields: Any) -> None:
+        """Record a break that was taken (``after_condition``, ``planned_s``, ``taken_s``,
+        ``ended``, ``utc``); the caller saves."""
+        self._tell("break", fields)
+        self.data["breaks"].append(fields)
 
     # ------------------------------------------------------------------ accessors
     @property
@@ -132,6 +150,7 @@ class Manifest:
         """
         rec = {"status": "running", "var_e": None, "var_u": None, "rms_e": None,
                "n_samples": None, "ended_utc": None, "reason": None, **fields}
+        self._tell("run start", rec)
         self.runs.append(rec)
         self.save()
         return rec
@@ -142,5 +161,6 @@ class Manifest:
         rec.setdefault("ended_utc", utc_now())
         if rec.get("ended_utc") is None:
             rec["ended_utc"] = utc_now()
+        self._tell("run end", rec)
         self.save()
         return rec

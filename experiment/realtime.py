@@ -69,6 +69,8 @@ class LoopResult:
     frame_k: list[int] = field(default_factory=list)
     frame_ms: list[float] = field(default_factory=list)
     io_error: dict[str, str] | None = None
+    #: ``local_clock()`` at the first and last step (LSL signal outlet on), else None
+    lsl_clock: tuple[float, float] | None = None
 
 
 _FORWARD: set[int] = set()
@@ -272,6 +274,8 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
         if own_worker is not None or "error" in outcome:
             proc.close()
     res.n_done = int(state[rc.K_DONE])
+    if state[rc.LSL_LAST] != 0.0:
+        res.lsl_clock = (float(state[rc.LSL_FIRST]), float(state[rc.LSL_LAST]))
     if drain is not None:
         drain.finish(res.n_done)
         res.io_error = drain.io_error()
@@ -329,10 +333,12 @@ class ControlWorker:
     SDL, the operator's modules); a session that keeps one for its runs pays it once.
     It takes runs of up to ``n_max`` samples while the SDL virtual joysticks of this
     process are the ones it mirrored at its start (:meth:`usable`); ``run_controlled``
-    starts a fresh one otherwise.  Use as a context manager, or call :meth:`close`.
+    starts a fresh one otherwise.  ``lsl_signal`` (:func:`experiment.lsl.signal_spec`):
+    the process opens the LSL signal outlet at its start, so a recorder sees the stream
+    before the first run.  Use as a context manager, or call :meth:`close`.
     """
 
-    def __init__(self, n_max: int):
+    def __init__(self, n_max: int, lsl_signal: dict | None = None):
         from experiment import virtual_joystick
 
         ctx = mp.get_context("spawn")
@@ -350,7 +356,7 @@ class ControlWorker:
         self.results, res_w = ctx.Pipe(duplex=False)
         self._proc = ctx.Process(target=rc.child_main, name="manctl-control", daemon=True,
                                  args=(self._state_buf, self._cols_buf, jobs_r, ev_r, res_w,
-                                       joysticks))
+                                       joysticks, lsl_signal))
         self._proc.start()
         for c in (jobs_r, ev_r, res_w):
             c.close()

@@ -23,14 +23,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from experiment.control_step import (CONFIRM, CONTROL_COLUMNS, DONE, GO, K_DONE, N_STATE,
-                                     READY, STOP, STOP_IO, STOP_WINDOW, T0, T0_UNIX,
-                                     ControlStep, StopRun)
+from experiment.control_step import (CONFIRM, CONTROL_COLUMNS, DONE, GO, K_DONE, LSL_FIRST,
+                                     LSL_LAST, N_STATE, READY, STOP, STOP_IO, STOP_WINDOW, T0,
+                                     T0_UNIX, ControlStep, StopRun)
 from experiment.timing import StepClock, realtime_priority
 
 # the shared state's names are re-exported: the window side reads them from here
 __all__ = ["ControlPlan", "control_loop", "child_main", "CONTROL_COLUMNS", "N_STATE", "READY",
-           "GO", "T0", "T0_UNIX", "K_DONE", "CONFIRM", "DONE", "STOP", "STOP_IO", "STOP_WINDOW"]
+           "GO", "T0", "T0_UNIX", "K_DONE", "CONFIRM", "DONE", "STOP", "STOP_IO", "STOP_WINDOW",
+           "LSL_FIRST", "LSL_LAST"]
 
 _GO_TIMEOUT_S = 120.0
 
@@ -54,6 +55,8 @@ class ControlPlan:
     spin_s: float
     priority: str
     on_step: Callable[[int], None] | None = None
+    #: the LSL signal outlet to push each step to (:func:`experiment.lsl.signal_spec`)
+    lsl_signal: dict[str, Any] | None = None
 
 
 def control_loop(plan: ControlPlan, state: np.ndarray, cols: np.ndarray, *,
@@ -69,8 +72,13 @@ def control_loop(plan: ControlPlan, state: np.ndarray, cols: np.ndarray, *,
     ends at once and writes nothing more).
     """
     n = plan.n
+    signal = None
+    if plan.lsl_signal is not None:
+        from experiment.lsl import signal_pusher
+
+        signal = signal_pusher(plan.lsl_signal, state)
     step = ControlStep(plan.plant, plan.fs, plan.device, plan.ft, plan.fd, plan.n_prev, cols,
-                       state)
+                       state, signal)
     clock = StepClock(plan.fs, spin_s=plan.spin_s)
     on_step = plan.on_step
     status, reason = "complete", None
@@ -120,14 +128,15 @@ def _on_sigterm(signum, frame):  # the control process alone was asked to stop
     raise _Terminated()
 
 
-def child_main(state_buf, cols_buf, jobs, events, result, joysticks) -> None:
+def child_main(state_buf, cols_buf, jobs, events, result, joysticks, lsl_signal=None) -> None:
     """Entry point of a control process (``spawn`` start method).
 
     Sets up once -- its own SDL (dummy video, for the event pump; joystick subsystem),
     mirrors of the window process's virtual joysticks -- then runs one control loop per
     job received on ``jobs`` (a pickled :class:`ControlPlan`; empty bytes end it).  It
     ignores Ctrl-C, which the window process handles for the whole run, and ends when
-    the window process is gone.
+    the window process is gone.  ``lsl_signal``: open this LSL signal outlet now
+    (:func:`experiment.lsl.signal_spec`).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_sigterm)
@@ -161,6 +170,10 @@ def child_main(state_buf, cols_buf, jobs, events, result, joysticks) -> None:
         # the operator's modules load before the first job arrives
         import experiment.inputs  # noqa: F401
         import hoid.simulate  # noqa: F401
+        if lsl_signal is not None:
+            from experiment.lsl import open_signal_outlet
+
+            open_signal_outlet(lsl_signal)
     except BaseException as exc:
         _send(result, _error(exc))
         return

@@ -39,7 +39,8 @@ from hoid.provenance import utc_now
 from experiment import runfile as rf
 from experiment.inputs import InputDevice
 from experiment.plan import ConditionSpec, SessionSpec
-from experiment.control_step import CONTROL_COLUMNS, N_STATE, ControlStep, StopRun
+from experiment.control_step import (CONTROL_COLUMNS, LSL_FIRST, LSL_LAST, N_STATE,
+                                     ControlStep, StopRun)
 from experiment.journal_writer import JournalWriter
 from experiment.realtime import LOOPS, ControlWorker, LoopResult, overlay, run_controlled
 from experiment.realtime_control import ControlPlan
@@ -79,6 +80,8 @@ class RunRequest:
     #: timing limits (``max_missed_steps``, ``max_lateness_p99_ms``); default: the spec's
     #: ``timing.limits()``
     timing_limits: Mapping[str, float] | None = None
+    #: push every step to this LSL signal outlet (:func:`experiment.lsl.signal_spec`)
+    lsl_signal: Mapping[str, Any] | None = None
 
 
 @dataclass
@@ -207,11 +210,11 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
             res = _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch,
                                display=display if render else None, realtime=realtime,
                                spin_s=spin_s, priority=priority, poll_events=poll_events,
-                               on_step=on_step, on_frame=on_frame)
+                               on_step=on_step, on_frame=on_frame, lsl_signal=req.lsl_signal)
         else:
             plan = ControlPlan(n=n, fs=fs, n_prev=n_prev, ft=ft, fd=fd, plant=cond.condition.plant,
                                device=device, spin_s=spin_s, priority=priority,
-                               on_step=on_step)
+                               on_step=on_step, lsl_signal=req.lsl_signal)
             res = run_controlled(
                 plan, fixed={c: cols[c] for c in ("k", "t", "f_t", "f_d")},
                 ctrl_out={c: cols[c] for c in CONTROL_COLUMNS}, make_journal=make_journal,
@@ -280,6 +283,10 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
     if e_m.size > 1:
         var_e, var_u = float(np.var(e_m)), float(np.var(u_m))
         rms = float(np.sqrt(np.mean(e_m ** 2)))
+    if res.lsl_clock is not None:
+        from experiment.lsl import clock_meta
+
+        meta["lsl_clock"] = clock_meta(*res.lsl_clock, out["t_wall"])
     meta.update(status=status, status_reason=reason, timing=timing, timing_verdict=verdict,
                 ended_utc=utc_now(), extra={"var_e": var_e, "var_u": var_u, "rms_e": rms,
                                          "seed": req.seed},
@@ -303,13 +310,18 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
 
 def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, *, display,
                  realtime: bool, spin_s: float, priority: str, poll_events, on_step,
-                 on_frame) -> LoopResult:
+                 on_frame, lsl_signal=None) -> LoopResult:
     """Steps and frames on one thread (fast mode; the single-thread baseline)."""
     fs = spec.timing.fs
     n = len(cols["k"])
     state = np.zeros(N_STATE)
     ctrl = [cols[c] for c in CONTROL_COLUMNS]
-    step = ControlStep(cond.condition.plant, fs, device, ft, fd, n_prev, ctrl, state)
+    signal = None
+    if lsl_signal is not None:
+        from experiment.lsl import signal_pusher
+
+        signal = signal_pusher(dict(lsl_signal), state)
+    step = ControlStep(cond.condition.plant, fs, device, ft, fd, n_prev, ctrl, state, signal)
     clock = StepClock(fs, spin_s=spin_s, realtime=realtime)
     # t0 is set before the journal is created so that the journal records it; the 0.25 s
     # lead covers creating and fsyncing the journal (real time only)
@@ -349,6 +361,8 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
         if gc_was_enabled:
             gc.enable()
     res.n_done = k if res.status != "complete" else n
+    if state[LSL_LAST] != 0.0:
+        res.lsl_clock = (float(state[LSL_FIRST]), float(state[LSL_LAST]))
     writer.finish(res.n_done)
     res.io_error = writer.io_error()
     return res

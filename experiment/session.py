@@ -67,6 +67,8 @@ class SessionOptions:
     ``calibration_file``: a calibration from ``python -m experiment calibrate``.
     ``on_step``: called with the sample index during runs; ``on_screen``: with the
     name of every screen shown (tests, demos).
+    ``lsl``: publish LSL markers and the control signal (:mod:`experiment.lsl`) even
+    when the lab config's ``[lsl] enabled`` is false.
     """
 
     data_dir: Path
@@ -85,6 +87,7 @@ class SessionOptions:
     on_step: Callable[[int], None] | None = None
     on_screen: Callable[[str], None] | None = None
     log: Callable[[str], None] = print
+    lsl: bool = False
 
     def __post_init__(self) -> None:
         self.data_dir = Path(self.data_dir)
@@ -141,6 +144,8 @@ class Session(SessionRuns, SessionScreens):
         self.screens = Screens(None, headless=options.headless, console=console,
                                on_screen=options.on_screen, log=options.log)
         self._gate = True  # the next run waits for "ready"
+        self._lsl = None  # experiment.lsl.LslSession while the session runs with LSL
+        self._lsl_signal = None  # its signal outlet (experiment.lsl.signal_spec)
         self._shown_display: str | None = None  # display type of the last instructions
 
     # ================================================================== set-up
@@ -195,6 +200,15 @@ class Session(SessionRuns, SessionScreens):
             problems = spec.analysis_problems()
             if problems:
                 raise ParameterError(problems[0])
+        lsl_on = opt.lsl or opt.config.lsl.enabled
+        if lsl_on:
+            from experiment.lsl import require_pylsl
+
+            from experiment.lsl import signal_spec
+
+            require_pylsl()  # one line saying how to install it, before a window opens
+            self._lsl_signal = signal_spec(opt.config.lsl.prefix, opt.subject,
+                                           spec.timing.fs)
         m = None
         with stop_on_sigterm(self.screens):
             try:
@@ -210,6 +224,10 @@ class Session(SessionRuns, SessionScreens):
                     m = new_manifest(spec, self.manifest_path, subject=opt.subject,
                                      input_kind=opt.input_kind, seed=opt.seed, fast=opt.fast,
                                      order_row=opt.order_row, extra_plan=self._plan_extra())
+                if lsl_on:
+                    from experiment.lsl import open_for_session
+
+                    self._lsl = open_for_session(self, m)
                 calibration_for_session(self.screens, self.device, m, headless=opt.headless,
                                         file=opt.calibration_file)
                 return self._loop(m)
@@ -223,6 +241,9 @@ class Session(SessionRuns, SessionScreens):
                 if self._worker is not None:
                     self._worker.close()
                     self._worker = None
+                if self._lsl is not None:
+                    self._lsl.close(None if m is None else m.data.get("state"))
+                    self._lsl = None
 
     def _ensure_worker(self) -> None:
         """Keep one control process for the session's real-time runs: its start (about
@@ -236,7 +257,7 @@ class Session(SessionRuns, SessionScreens):
 
             if self._worker is not None:
                 self._worker.close()
-            self._worker = ControlWorker(n)
+            self._worker = ControlWorker(n, lsl_signal=self._lsl_signal)
 
     def _loop(self, m: Manifest) -> int:
         spec, opt = self.spec, self.opt

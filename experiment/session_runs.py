@@ -71,7 +71,8 @@ class SessionRuns:
                   file=name, started_utc=utc_now(), seed=seed)
         self.screens.notify("run")
         req = RunRequest(cond, act.phase, act.realisation, idx, act.condition_run_index,
-                         safe_path(self.subject_dir, name), base_meta, seed)
+                         safe_path(self.subject_dir, name), base_meta, seed,
+                         lsl_signal=self._lsl.signal if self._lsl is not None else None)
         self._ensure_worker()
         console = self.screens.console
         return execute_run(self.spec, req, self.device, display=self.display,

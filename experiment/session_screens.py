@@ -58,7 +58,10 @@ class SessionScreens:
 
     def _device_back(self, m: Manifest) -> int | None:
         """Wait for a lost joystick; DEVICE_LOST if it does not come back in time."""
+        m.event("joystick lost")
         if self._wait_reconnect():
+            m.event("joystick reconnected")
+            m.save()
             return None
         m.event("stopped", reason="joystick not reconnected")
         m.save()
@@ -104,9 +107,8 @@ class SessionScreens:
     def _break(self, m: Manifest, after: str) -> None:
         t0 = time.monotonic()
         how = self.screens.break_timer(self.spec.plan.break_s)
-        m.data["breaks"].append({"after_condition": after, "planned_s": self.spec.plan.break_s,
-                                 "taken_s": round(time.monotonic() - t0, 1), "ended": how,
-                                 "utc": utc_now()})
+        m.add_break(after_condition=after, planned_s=self.spec.plan.break_s,
+                    taken_s=round(time.monotonic() - t0, 1), ended=how, utc=utc_now())
         m.save()
         self._gate = True
 
