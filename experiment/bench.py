@@ -55,6 +55,10 @@ def add_arguments(b) -> None:
                         "single-thread (the older loop, as baseline)")
     b.add_argument("--skip-session", action="store_true", help="only the real-time run")
     b.add_argument("--skip-realtime", action="store_true", help="only the fast session")
+    b.add_argument("--lsl", choices=["off", "on", "both"], default="off",
+                   help="LSL signal outlet in the real-time runs: both = alternating off/on "
+                        "pairs, medians compared (experiment.lsl_bench; needs manctl[lsl])")
+    b.add_argument("--repeat", type=int, default=3, help="off/on pairs with --lsl (default 3)")
     b.add_argument("--skip-baseline", action="store_true",
                    help="no 10 s sleep-only clock baseline after the real-time run")
 
@@ -118,8 +122,9 @@ def realtime_bench(duration: float = 128.0, protocol: str = "bentinck2020",
                    condition: str = "DI-td", spin_s: float = 0.0005,
                    priority: str = "normal", *, video: str = "dummy",
                    size: tuple[int, int] = (1280, 800), fullscreen: bool = False,
-                   loop: str = "process") -> dict[str, Any]:
-    """One real-time run drawn on SDL video driver ``video``; the run's timing statistics."""
+                   loop: str = "process", lsl_signal: dict | None = None) -> dict[str, Any]:
+    """One real-time run drawn on SDL video driver ``video``; the run's timing statistics.
+    ``lsl_signal``: push each step to this LSL signal outlet (:mod:`experiment.lsl`)."""
     os.environ["SDL_VIDEODRIVER"] = video
     from experiment.config import DisplayConfig
     from experiment.display import Display
@@ -149,7 +154,7 @@ def realtime_bench(duration: float = 128.0, protocol: str = "bentinck2020",
     tmp = Path(tempfile.mkdtemp(prefix="manctl-bench-"))
     try:
         req = RunRequest(cond, "training", 1, 1, 1, tmp / "B_DI-td_train_r001.parquet",
-                         {"subject": "B"}, seed=1)
+                         {"subject": "B"}, seed=1, lsl_signal=lsl_signal)
         out = execute_run(spec, req, dev, display=disp, realtime=True, spin_s=spin_s,
                           priority=priority, loop=loop)
         size_shown = disp.size
@@ -205,6 +210,21 @@ def _operator_baseline(spec, n: int) -> float:
 
 def main(args) -> int:
     res: dict[str, Any] = {"machine": _machine()}
+    if args.lsl != "off" and not args.skip_realtime:
+        from experiment.lsl_bench import lsl_comparison
+
+        res["lsl"] = lsl_comparison(
+            realtime_bench, ("off", "on") if args.lsl == "both" else ("on",), args.repeat,
+            duration=args.duration, protocol=args.protocol, spin_s=args.spin,
+            priority=args.priority, video=args.video, size=args.size,
+            fullscreen=args.fullscreen, loop=args.loop[0])
+        for mode in ("off", "on"):
+            if mode in res["lsl"]:
+                r = res["lsl"][mode]
+                print(f"LSL {mode}: missed steps {r['missed_steps']} (median "
+                      f"{r['median_missed_steps']:g}), lateness p99 ms "
+                      f"{[round(x, 3) for x in r['lateness_p99_ms']]} (median "
+                      f"{r['median_lateness_p99_ms']:.3f})", flush=True)
     if not args.skip_realtime:
         runs = {}
         for loop in args.loop:

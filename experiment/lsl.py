@@ -194,7 +194,13 @@ class LslSession:
                         realisation=rec.get("realisation"), utc=rec.get("started_utc"))
         elif kind == "run end":
             if self.recorder is not None:
-                rec["lsl_sidecars"] = self.recorder.stop(manifest.path.parent, rec.get("file"))
+                try:
+                    rec["lsl_sidecars"] = self.recorder.stop(manifest.path.parent,
+                                                             rec.get("file"))
+                except OSError as exc:  # disk full: the run itself is safe in its file
+                    rec["lsl_sidecars"] = []
+                    rec["lsl_sidecars_error"] = str(exc)
+                    self.log(f"LSL: sidecars of {rec.get('file')} not written: {exc}")
             verdict = rec.get("timing_verdict")
             self.marker("run end", run_file=rec.get("file"), run_index=rec["run_index"],
                         status=rec.get("status"), reason=rec.get("reason"),

@@ -26,8 +26,6 @@ import numpy as np
 
 from hoid.atomic import atomic_write_bytes
 
-from experiment.lsl import require_pylsl
-
 __all__ = ["InletRecorder", "sidecar_name", "read_sidecar"]
 
 _RESOLVE_S = 2.0  # s to look for the named streams at the session's start
@@ -90,11 +88,17 @@ class InletRecorder:
 
     def __init__(self, patterns: Sequence[str], *, exclude: Sequence[str] = (),
                  log: Callable[[str], None] = print):
-        pylsl = require_pylsl()
+        import pylsl  # present: experiment.lsl.LslSession checked it
+
         found = [i for i in pylsl.resolve_streams(wait_time=_RESOLVE_S)
                  if i.name() not in exclude
                  and any(fnmatch.fnmatchcase(i.name(), p) for p in patterns)]
-        self.streams = [_Stream(pylsl, i) for i in found]
+        self.streams = []
+        for info in found:
+            try:
+                self.streams.append(_Stream(pylsl, info))
+            except Exception as exc:  # gone between lookup and opening: not recorded
+                log(f"LSL: cannot open stream {info.name()!r} ({exc}); not recorded")
         for p in patterns:
             if not any(fnmatch.fnmatchcase(s.name, p) for s in self.streams):
                 log(f"LSL: no stream matches [lsl] record {p!r}; nothing is recorded for it")

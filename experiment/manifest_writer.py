@@ -48,7 +48,8 @@ class Manifest:
     (list of ``{utc, what}``; ``stopped`` events give the ``reason``: ``window closed``,
     ``SIGTERM``, ``researcher quit``, ``joystick not reconnected``, ``stop_after_runs``;
     ``joystick lost`` and ``joystick reconnected`` between runs).  With LSL recording
-    (``[lsl] record``) a run record lists its sidecar files in ``lsl_sidecars``.
+    (``[lsl] record``) a run record lists its sidecar files in ``lsl_sidecars`` (and
+    ``lsl_sidecars_error`` when they could not be written).
     """
 
     def __init__(self, path: Path, data: dict[str, Any]):
