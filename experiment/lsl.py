@@ -123,9 +123,20 @@ def clock_meta(first: float, last: float, t_wall: np.ndarray) -> dict[str, Any]:
             "drift": float(last - t_wall[n - 1] - offset), "clock": "pylsl.local_clock"}
 
 
-def close_outlets() -> None:
-    """Close this process's outlets (end of a session; the control process ends with its own)."""
-    _OUTLETS.clear()
+#: s an outlet stays open after its last sample when a recorder is connected: liblsl sends
+#: from its own thread, and an outlet closed at once can lose what is still in flight
+LINGER_S = 1.0
+
+
+def close_outlets(*extra: Any) -> None:
+    """Close this process's outlets (and ``extra`` ones), after :data:`LINGER_S` when any
+    has a consumer, so the last samples (``session stop``, a run's last steps) arrive."""
+    outlets = [*_OUTLETS.values(), *extra]
+    try:
+        if any(o.have_consumers() for o in outlets):
+            time.sleep(LINGER_S)
+    finally:
+        _OUTLETS.clear()
 
 
 class LslSession:
@@ -218,8 +229,8 @@ class LslSession:
         finally:
             if self.recorder is not None:
                 self.recorder.close()
-            self._markers = _Closed()
-            close_outlets()
+            markers, self._markers = self._markers, _Closed()
+            close_outlets(markers)
 
 
 class _Closed:

@@ -195,6 +195,10 @@ def child_main(state_buf, cols_buf, jobs, events, result, joysticks, lsl_signal=
         except (EOFError, OSError, _Terminated):
             return
         if not data:
+            if lsl_signal is not None:  # the session ended: let a recorder take the last steps
+                from experiment.lsl import close_outlets
+
+                close_outlets()
             return
         stop = False
         try:
