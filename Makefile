@@ -4,7 +4,7 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test venv clean bench
+.PHONY: demo test test-loaded venv clean bench
 
 $(STAMP): pyproject.toml setup.py
 	test -x $(VPY) || $(PY) -m venv $(VENV)
@@ -21,6 +21,12 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	SDL_VIDEODRIVER=dummy PYGAME_HIDE_SUPPORT_PROMPT=1 $(VPY) -m pytest -m "not bench" -q
+
+# The suite as a busy CI machine runs it: a CPU-bound loop on every core and no right to
+# real-time priority (scripts/loaded.py; the loops stop with the suite, or after 1 h).
+test-loaded: $(STAMP)
+	SDL_VIDEODRIVER=dummy PYGAME_HIDE_SUPPORT_PROMPT=1 $(VPY) scripts/loaded.py --no-rtprio \
+	    --max-s 3600 -- $(VPY) -m pytest -m "not bench" -q
 
 # Benchmarks (minutes; see docs/benchmarks.md).  Not part of `make test`.
 bench: $(STAMP)

@@ -7,8 +7,8 @@ and waits for the test to send SIGTERM (MODE ``sigterm``).  After each session i
 ``RESULT <json>`` with the exit status and the manifest.
 
 Target ``gate`` measures the ready gate: Enter is pressed 0.6 s after the "ready" screen
-appears and the result holds when the screen appeared, when the key was posted and the
-run's t0.  ``SHOT_DIR`` set: a screenshot of the X display at every new screen (review).
+appears and the result holds when the screen appeared, when the key was posted, when the
+countdown appeared and the run's t0.  ``SHOT_DIR`` set: a screenshot of the X display at every new screen (review).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from experiment.inputs import Calibration
 from experiment.plan import SteadyRule
 from experiment.protocol_adapter import load_spec
 from experiment.session import Session, SessionOptions
+from tests.experiment.lax import lax
 
 ANSWER = {"instructions": pygame.K_RETURN, "ready": pygame.K_RETURN, "score": pygame.K_RETURN,
           "decision": pygame.K_a, "break": pygame.K_e, "calibration-rest": pygame.K_RETURN}
@@ -45,7 +46,7 @@ def post(key=None):
 def main():
     mode, targets, data = sys.argv[1], sys.argv[2].split(","), Path(sys.argv[3])
     shots = os.environ.get("SHOT_DIR")
-    base = load_spec("smoke").with_timing(run_in=0.2, measurement=0.3)  # 0.5 s runs
+    base = lax(load_spec("smoke").with_timing(run_in=0.2, measurement=0.3))  # 0.5 s runs
     # max_runs = 2 with a tolerance no run meets: the decision comes after 2 training runs;
     # a break after every condition
     base = replace(base.with_plan(training=SteadyRule(window=2, tolerance=1e-9, min_runs=2, max_runs=2),
@@ -119,6 +120,8 @@ def main():
                         print(f"AT {target}", flush=True)
                         wait_for_signal()
                 return
+            if target == "gate" and name == "countdown" and first:
+                times["countdown_shown"] = time.time()
             if target == "gate" and name == "ready":
                 times["ready_shown"] = time.time()
 

@@ -9,6 +9,7 @@ from hoid.exitcodes import ExitCode
 from experiment import runfile as rf
 from experiment.inputs import prepare_sdl_environment
 from experiment.session import Session, SessionOptions
+from tests.experiment.lax import lax
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
 
@@ -19,7 +20,7 @@ def _key(k):
 
 def test_escape_confirm_aborts_and_escape_cancel_continues(tmp_path, smoke_spec):
     prepare_sdl_environment(headless=True)
-    spec = smoke_spec.with_timing(run_in=0.2, measurement=0.8)  # 1 s real-time runs
+    spec = lax(smoke_spec.with_timing(run_in=0.2, measurement=0.8))  # 1 s real-time runs
 
     def on_step(k):
         # run 1: Esc at step 20, then N (continue), Esc again at 40 and Y (end the run)

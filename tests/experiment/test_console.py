@@ -15,6 +15,7 @@ from experiment.console import TerminalConsole
 from experiment.inputs import prepare_sdl_environment
 from experiment.plan import SteadyRule
 from experiment.session import Session, SessionOptions
+from tests.experiment.lax import lax
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
 
@@ -26,7 +27,7 @@ def _key(k):
 @pytest.mark.slow
 def test_decision_on_the_terminal(tmp_path, smoke_spec):
     prepare_sdl_environment(headless=True)  # dummy video driver, attended session
-    spec = replace(smoke_spec.with_timing(run_in=0.2, measurement=0.3).with_plan(
+    spec = replace(lax(smoke_spec.with_timing(run_in=0.2, measurement=0.3)).with_plan(
         training=SteadyRule(window=2, tolerance=1e-9, min_runs=2, max_runs=2)), countdown_s=0.0)
     r, w = os.pipe()
     answers = os.fdopen(w, "w")

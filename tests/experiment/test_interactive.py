@@ -17,6 +17,7 @@ from experiment.__main__ import main
 from experiment.calibrate import CalibrationRefused, measure
 from experiment.inputs import prepare_sdl_environment
 from experiment.session import Session, SessionOptions
+from tests.experiment.lax import lax
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
 
@@ -53,7 +54,7 @@ def _sweep_then_enter(vj, seconds=0.8):
 
 @pytest.mark.slow
 def test_attended_session_screens_and_calibration(tmp_path, smoke_spec, stick):
-    spec = replace(smoke_spec.with_timing(run_in=0.2, measurement=0.6), countdown_s=1.0)
+    spec = replace(lax(smoke_spec.with_timing(run_in=0.2, measurement=0.6)), countdown_s=1.0)
     stick.set_axis(0, 0.1)
     seen = []
 

@@ -15,6 +15,7 @@ from experiment.config import JoystickConfig, LocalConfig
 from experiment.inputs import prepare_sdl_environment
 from experiment.replay import replay_run
 from experiment.session import Session, SessionOptions
+from tests.experiment.lax import lax
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
 
@@ -45,7 +46,7 @@ def _axis(k):
 
 @pytest.mark.slow
 def test_unplugged_stick_gives_invalid_run_and_resumable_session(tmp_path, sdl, smoke_spec):
-    spec = smoke_spec.with_timing(run_in=0.5, measurement=1.5)  # 2 s real-time runs
+    spec = lax(smoke_spec.with_timing(run_in=0.5, measurement=1.5))  # 2 s real-time runs
     cfg = LocalConfig(joystick=JoystickConfig(axis=1, sign=-1, gain=2.0))
     vj = sdl()
 
@@ -95,7 +96,7 @@ def test_unplugged_stick_gives_invalid_run_and_resumable_session(tmp_path, sdl, 
 
 @pytest.mark.slow
 def test_stick_unplugged_between_runs_blocks_the_next_run(tmp_path, sdl, smoke_spec):
-    spec = smoke_spec.with_timing(run_in=0.2, measurement=0.8)
+    spec = lax(smoke_spec.with_timing(run_in=0.2, measurement=0.8))
     vj = sdl()
     n = int(round(spec.timing.duration * spec.timing.fs))
 

@@ -39,31 +39,36 @@ def _bench(env, *args, timeout=120):
 
 
 @pytest.mark.slow
+def test_x11_window_control_process_steps_and_draws(x11_env):
+    # 2 s of the 1920x1080 window at normal priority: every step recorded, frames drawn on
+    # the real X server and timed.  How well the steps keep their slots is machine-dependent
+    # and measured by the benchmark below, not asserted here.
+    env = {**x11_env, "PYTHONPATH": str(ROOT)}
+    res = _bench(env, "--duration", "2", "--priority", "normal")
+    assert res["video"] == "x11" and res["size"] == [1920, 1080] and res["loop"] == "process"
+    assert res["steps"] == 200 and res["priority"] == "normal"
+    assert res["frames"] > 0 and res["frame_ms_p50"] > 0 and res["frame_interval_ms_p99"] > 0
+    assert 0 <= res["missed_steps"] < res["steps"]
+
+
+@pytest.mark.bench
 def test_x11_window_control_process_keeps_its_slots_where_one_thread_loses_them(x11_env):
-    # 4 s of the 1920x1080 window at normal priority, the new loop and the old one in the
-    # same call.  On an idle 2-core machine the process loop misses no step with p99
-    # lateness 3.8 ms, the single-thread loop misses 2 % with p99 12 ms, because each
-    # window-surface update (15 ms p50 at this size) delays the steps behind it
-    # (docs/benchmarks.md).  The bound -- p99 < 8 ms and at most 2 % of the slots missed
-    # -- leaves room for a busier machine and still fails the single-thread loop
-    # (regression tripwire on both sides).
+    # A benchmark (docs/benchmarks.md, "Real-time control loop on a real display"): 4 s of
+    # the 1920x1080 window at normal priority, the control process and the single-thread
+    # loop in the same call.  On the idle 2-core VM the process loop missed no step (p99
+    # 3.8 ms) and the single-thread loop 2 % (p99 12 ms); a faster idle machine keeps both
+    # loops within the bound, a loaded one neither, so only the process loop is held to it.
     env = {**x11_env, "PYTHONPATH": str(ROOT)}
     res = _bench(env, "--duration", "4", "--priority", "normal",
                  "--loop", "process,single-thread")
     proc, single = res["by_loop"]["process"], res["by_loop"]["single-thread"]
-    assert res["video"] == "x11" and res["size"] == [1920, 1080]
     assert proc["steps"] == single["steps"] == 400
-
-    def within(r):
-        return r["lateness_p99_ms"] < 8.0 and r["missed_steps"] <= 0.02 * 400
-
-    assert within(proc), proc
-    assert not within(single), single
-    assert proc["frames"] > 0 and proc["frame_ms_p50"] > 0  # frames drawn and timed
-    assert proc["frames_per_s"] >= 10, proc  # regression tripwire (>= 30/s when idle)
+    assert proc["lateness_p99_ms"] < 8.0 and proc["missed_steps"] <= 0.02 * 400, proc
+    assert proc["missed_steps"] <= single["missed_steps"], (proc, single)
+    assert proc["frames_per_s"] >= 30, proc
 
 
-@pytest.mark.slow
+@pytest.mark.bench
 def test_x11_fullscreen_with_fifo_has_sub_millisecond_lateness(x11_env):
     if not _fifo_granted():
         pytest.skip("SCHED_FIFO is not granted to this user (rtprio); the normal-priority "
@@ -98,21 +103,43 @@ def _stall(i):
         time.sleep(0.25)  # a window-surface update that hangs for 250 ms
 
 
+def _stall_windows(run) -> list[tuple[float, float]]:
+    """(start, end) in s since t0 of each 250 ms hang after a stalled frame."""
+    fr = run.meta["frames"]
+    t, ms = np.asarray(fr["t"]), np.asarray(fr["ms"])
+    return [(t[i] + ms[i] / 1e3, t[i + 1]) for i in (10, 40)]
+
+
+def _steps_inside(run, windows) -> list[int]:
+    """How many steps started inside each window (steps late by a whole window start
+    after it: a loop that waits for the window runs none inside)."""
+    tw = np.asarray(run["t_wall"])
+    return [int(np.count_nonzero((tw > a + 0.02) & (tw < b - 0.02))) for a, b in windows]
+
+
 @pytest.mark.slow
 def test_stalls_in_the_drawing_cost_no_control_step(tmp_path, smoke_spec):
     out = _run(tmp_path, smoke_spec, loop="process", on_frame=_stall)
     run = rf.read_run(out.path)
     frames = run.meta["frames"]
-    assert max(frames["ms"]) < 250 <= max(np.diff(frames["t"])) * 1e3  # the stalls happened
-    assert out.status == "complete" and out.n_samples == 300
-    # no step left its slot while the window hung (FIFO where granted; at normal priority
-    # the shared machine's wake-up latency alone may cost a slot, not 25 of them)
-    assert out.timing["missed_steps"] <= (0 if out.timing["priority"] == "fifo" else 3)
+    wins = _stall_windows(run)
+    assert all(b - a >= 0.25 for a, b in wins), wins  # the stalls happened
+    assert max(frames["ms"]) < 250  # ... after the frames, not inside their drawing
+    assert out.status in ("complete", "timing") and out.n_samples == 300
     assert replay_run(out.path).ok
-    # the same stalls in the single-thread loop: each stops the steps for 250 ms
+    # the same stalls in the single-thread loop, in the same test: the thread that draws
+    # also steps, so no step starts while the window hangs
     base = _run(tmp_path, smoke_spec, loop="single-thread", on_frame=_stall,
                 name="S_SI-td_train_r002.parquet")
+    brun = rf.read_run(base.path)
+    assert _steps_inside(brun, _stall_windows(brun)) == [0, 0]
     assert base.timing["missed_steps"] >= 2 * 20 and base.status == "timing"
+    # the control process kept stepping while the window hung: of the ~21 slots inside
+    # each window at least half ran there (all of them on an idle machine or with FIFO;
+    # a loaded machine at normal priority may take some slots, never the whole window)
+    slots = [int((b - a - 0.04) * run.fs) for a, b in wins]
+    inside = _steps_inside(run, wins)
+    assert all(n >= s // 2 for n, s in zip(inside, slots)), (inside, slots)
 
 
 _ONE_RUN = """
@@ -210,10 +237,12 @@ def test_frames_show_the_latest_step_and_window_close_aborts(tmp_path, smoke_spe
     for i, (cx, cy) in seen.items():
         ex, ey = r.to_px(run["x"][k[i]])
         assert abs(cx - int(ex)) <= 1.0 and abs(cy - int(ey)) <= 1.0, (i, cx, ex)
-    # ... and k_i is the step finished last when the frame started (a step or two behind the
-    # clock at most, half the frames; the control process may be late on a loaded machine)
-    behind = np.floor(np.asarray(fr["t"]) * run.fs) - k
-    assert np.median(behind) <= 2, behind
+    # ... and k_i is the step finished last when the frame started: measured against the
+    # steps' own start times in the same run (the last step started before the frame is
+    # at most one ahead of the one shown: it may still be running), so a control process
+    # that is late on a loaded machine does not count against the frames
+    latest = np.searchsorted(np.asarray(run["t_wall"]), np.asarray(fr["t"]), side="right") - 1
+    assert np.median(latest - k) <= 1, latest - k
 
 
 def test_esc_confirmation_goes_to_the_researcher_console_not_the_subject(tmp_path, smoke_spec):

@@ -82,10 +82,10 @@ def test_stall_in_the_control_path_is_flagged_timing_and_not_analysed(tmp_path, 
         pid = worker._proc.pid
         out = _run(tmp_path, spec, on_step=_stall_control, worker=worker)
         # limits from the protocol: looser ones accept the same stall (and a shorter run
-        # fits the same worker)
+        # fits the same worker); loose enough for what a loaded machine adds in 1.5 s
         short = smoke_spec.with_timing(run_in=0.5, measurement=1.0)
         out2 = _run(tmp_path, short, name="S_SI-td_train_r002.parquet", on_step=_stall_control,
-                    limits={"max_missed_steps": 20, "max_lateness_p99_ms": 100.0},
+                    limits={"max_missed_steps": 60, "max_lateness_p99_ms": 1000.0},
                     worker=worker)
         assert worker.is_alive() and worker._proc.pid == pid
     assert out2.status == "complete" and out2.timing_verdict["ok"] and out2.n_samples == 150

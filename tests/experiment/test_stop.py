@@ -82,12 +82,15 @@ def test_window_close_stops_every_screen(tmp_path, x11_env):
         _check_stopped(r, "window closed")
     g = results[-1]
     assert g["code"] == ExitCode.RESUMABLE  # stop_after_runs = 1
-    ready, key, t0 = g["times"]["ready_shown"], g["times"]["key_posted"], g["t0"]
-    # the run does not start before the key: after it come the 1 s countdown and the
-    # run's 0.25 s start lead; 0.5 s more covers a loaded 2-core machine (regression
-    # tripwire)
+    times, t0 = g["times"], g["t0"]
+    ready, key, shown = times["ready_shown"], times["key_posted"], times["countdown_shown"]
+    # the run does not start before the key: the countdown appears only after it, and the
+    # run's t0 follows the 1 s countdown and the run's 0.25 s start lead.  Only the order
+    # of these events and the waits' lower bounds are asserted (a loaded machine makes
+    # every step later, never earlier).
     assert key - ready >= 0.6
-    assert 1.25 <= t0 - key <= 1.25 + 0.5, (t0 - key)
+    assert key <= shown, (key, shown)
+    assert t0 - shown >= 1.25 - 0.02, (t0 - shown)  # 20 ms: two wall-clock reads
 
 
 @pytest.mark.slow

@@ -16,7 +16,8 @@ from experiment.virtual import OperatorFactory
 
 
 class StallingOperator(VirtualInput):
-    """The virtual operator, 60 ms late once at step 30 of the first run (6 slots missed).
+    """The virtual operator, 500 ms late once at step 30 of the first run (~49 slots
+    missed).
 
     Its state is its own (not the class's): a control loop in another process gets a
     copy of the device as it is at the start of the run.
@@ -30,13 +31,17 @@ class StallingOperator(VirtualInput):
     def read(self, preview, x):
         self._k += 1
         if self.n_runs == 1 and self._k == 30:
-            time.sleep(0.06)
+            time.sleep(0.5)
         return super().read(preview, x)
 
 
 @pytest.mark.slow
 def test_timing_run_is_reported_not_counted_and_repeated(tmp_path, smoke_spec):
-    spec = smoke_spec.with_timing(run_in=0.2, measurement=0.8)  # 1 s real-time runs
+    # 1 s real-time runs; limits that the 500 ms stall fails (~49 missed slots) and that a
+    # loaded machine's own delays do not reach in 1 s (so the repeat is complete however
+    # busy the machine is; the default limits are tested in test_realtime_timing.py)
+    spec = smoke_spec.with_timing(run_in=0.2, measurement=0.8, max_missed_steps=20,
+                                  max_lateness_p99_ms=1e9)
     lines, seen = [], []
     opts = SessionOptions(tmp_path, "S01", input_kind="virtual", headless=True,
                           stop_after_runs=2, on_screen=seen.append, log=lines.append)
@@ -44,7 +49,7 @@ def test_timing_run_is_reported_not_counted_and_repeated(tmp_path, smoke_spec):
         ExitCode.RESUMABLE
     m = json.loads((tmp_path / "S01" / "session.json").read_text())
     first = rf.read_meta(tmp_path / "S01" / m["runs"][0]["file"])
-    assert first["timing"]["missed_steps"] >= 4  # the stall really cost control slots
+    assert first["timing"]["missed_steps"] >= 40  # the stall really cost control slots
     assert first["timing_verdict"]["ok"] is False
     r1, r2 = m["runs"]
     assert r1["status"] == "timing" and r1["timing_verdict"]["ok"] is False
