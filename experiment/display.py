@@ -25,7 +25,11 @@ from hoid.errors import ParameterError
 
 from experiment.config import DisplayConfig
 
-__all__ = ["Renderer", "Display", "COLOURS"]
+__all__ = ["Renderer", "Display", "COLOURS", "WINDOW_NAME"]
+
+#: the window's title and WM class (X11 ``WM_CLASS`` res_name and res_class), so lab
+#: scripts and window managers find and place it: ``xdotool search --class manctl``
+WINDOW_NAME = "manctl"
 
 COLOURS = {
     "background": (12, 12, 16),
@@ -159,6 +163,7 @@ class Display:
 
         self._pg = pygame
         self.config = config
+        _set_window_class()
         pygame.display.init()
         flags = 0
         size = (config.width_px, config.height_px)
@@ -172,8 +177,9 @@ class Display:
             desk = pygame.display.get_desktop_sizes()[index]
             if desk[0] > 0 and desk[1] > 0:
                 size = desk
+        pygame.display.set_caption(WINDOW_NAME)
         self.surface = pygame.display.set_mode(size, flags, display=index)
-        pygame.display.set_caption("manctl preview tracking")
+        pygame.display.set_caption(WINDOW_NAME)
         self.size = self.surface.get_size()
         # the physical width covers the surface actually opened
         self.px_per_inch = self.size[0] / config.screen_width_in
@@ -185,6 +191,8 @@ class Display:
                 rate = 0.0
         self.refresh_hz = rate or 60.0
         self.driver = pygame.display.get_driver()
+        if self.driver == "x11":
+            _x11_plain_title(pygame, WINDOW_NAME)
         self.renderer = Renderer(self.size, self.px_per_inch, config.orientation,
                                  config.time_scale_in_per_s)
 
@@ -205,3 +213,44 @@ class Display:
 
     def close(self) -> None:
         self._pg.display.quit()
+
+
+def _set_window_class() -> None:
+    """``SDL_VIDEO_X11_WMCLASS=manctl`` before SDL opens the display.
+
+    pygame sets it at import to the script's name (``__main__.py``, ``-c``) unless it was
+    set before; a value the lab set before starting Python is kept.
+    """
+    import os
+    import sys
+
+    key = "SDL_VIDEO_X11_WMCLASS"
+    if os.environ.get(key) in (None, os.path.basename(sys.argv[0]) if sys.argv else None):
+        os.environ[key] = WINDOW_NAME
+
+
+def _x11_plain_title(pygame, title: str) -> None:
+    """Also store the title as a plain ``WM_NAME`` (X11 only, best effort).
+
+    SDL writes the title as ``UTF8_STRING`` only, which older lab tools cannot read
+    (``xdotool search --name`` of xdotool 3.2016 finds nothing); ``XStoreName`` on SDL's
+    own connection adds the Latin-1 form.
+    """
+    import ctypes
+
+    try:
+        info = pygame.display.get_wm_info()
+        win, cap = info.get("window"), info.get("display")
+        if not win or cap is None:
+            return
+        get = ctypes.pythonapi.PyCapsule_GetPointer
+        get.restype = ctypes.c_void_p
+        get.argtypes = [ctypes.py_object, ctypes.c_char_p]
+        dpy = get(cap, b"display")
+        x11 = ctypes.CDLL("libX11.so.6")
+        x11.XStoreName.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_char_p]
+        x11.XFlush.argtypes = [ctypes.c_void_p]
+        x11.XStoreName(dpy, win, title.encode("latin-1"))
+        x11.XFlush(dpy)
+    except (OSError, ValueError, AttributeError, pygame.error):
+        pass  # the UTF-8 title stays; nothing a run depends on
