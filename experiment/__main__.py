@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
                 description="Preview tracking experiments: sessions, devices, calibration, "
                             "replay.", epilog=EXAMPLES + "\n" + EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action="version", version=f"manctl experiment {__version__}")
+    p.add_argument("--version", action="version", version=f"manctl {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
     s = _sub(sub, "session", "run (or resume) a subject's session",
@@ -129,7 +129,8 @@ def _parser() -> argparse.ArgumentParser:
               "python -m experiment recover data/S01")
     rc.add_argument("dir", help="data directory or subject folder")
 
-    b = _sub(sub, "bench", "timing benchmarks (128 s real-time run, fast session)",
+    b = _sub(sub, "bench", "timing benchmarks (128 s real-time run, fast session); ends with "
+                           "READY or NOT READY: <reason> (exit status 8)",
              "python -m experiment bench --priority fifo --skip-session")
     from experiment.bench import add_arguments as bench_arguments
 
@@ -226,7 +227,9 @@ def _calibrate(a) -> int:
     with stop_on_sigterm(screens):
         prepare_sdl_environment()
         dev = JoystickInput(cfg.joystick)
-        dev.require()
+        # calibrate measures a joystick only (it has no --input); sessions run without one
+        dev.require(" (a session without a joystick needs no calibration: "
+                    "`experiment session --input keyboard|mouse|virtual`)")
         disp = Display(cfg.display)
         screens.attach(disp)
         screens.device = dev

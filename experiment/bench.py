@@ -8,7 +8,10 @@
    same run with each control loop in turn (the control process, and the older loop
    that draws between steps on one thread) so they compare under the same conditions.
    Baseline side by side: the same clock with ``spin_s = 0`` (sleep only) for 10 s
-   without work.
+   without work.  The command ends with ``READY`` or ``NOT READY: <reason>``
+   (:func:`experiment.preflight.readiness`: the protocol's timing limits and at least
+   30 frames/s) and exits with :data:`hoid.exitcodes.ExitCode.TIMING` (8) when the first
+   loop missed the target.
 2. A fast-mode virtual-operator session of the whole protocol (all conditions, training
    included): wall time, runs, steps, µs per step.  Baseline side by side: the bare
    :class:`hoid.simulate.StepOperator` stepping the same number of samples, so the
@@ -157,8 +160,12 @@ def realtime_bench(duration: float = 128.0, protocol: str = "bentinck2020",
         disp.close()
         shutil.rmtree(tmp, ignore_errors=True)
     t = dict(out.timing)
+    from experiment.preflight import judge
+
+    check = judge(out.timing, spec.timing_limits, rendered=True)
     t.update(duration_s=duration, video=video, size=list(size_shown), fullscreen=fullscreen,
-             loop=loop, timing_ok=out.timing_verdict.get("ok"))
+             loop=loop, timing_ok=out.timing_verdict.get("ok"), ready=check.ok,
+             not_ready=check.reasons, advice=check.advice)
     return t
 
 
@@ -211,9 +218,10 @@ def main(args) -> int:
             rt = realtime_bench(args.duration, args.protocol, spin_s=args.spin,
                                 priority=args.priority, video=args.video, size=args.size,
                                 fullscreen=args.fullscreen, loop=loop)
-            runs[loop] = {k: rt.get(k) for k in RUN_KEYS + ("priority", "timing_ok")}
+            runs[loop] = {k: rt.get(k) for k in RUN_KEYS + ("priority", "timing_ok", "ready")}
             if len(runs) == 1:
                 res.update({k: rt.get(k) for k in RUN_KEYS})
+                first = rt
                 res.update(loop=loop, video=rt["video"], size=rt["size"],
                            fullscreen=rt["fullscreen"])
         if len(runs) > 1:
@@ -227,6 +235,10 @@ def main(args) -> int:
             pass
         if not args.skip_baseline:
             res["baseline_sleep_only"] = sleep_baseline(min(10.0, args.duration))
+        res["ready"] = bool(first["ready"])
+        res["verdict"] = ("READY" if first["ready"]
+                          else "NOT READY: " + "; ".join(first["not_ready"]))
+        res["advice"] = first["advice"]
     if not args.skip_session:
         res["session"] = session_bench(args.protocol)
     if args.json:
@@ -254,5 +266,10 @@ def main(args) -> int:
             print(f"fast session {s['protocol']}: {s['wall_s']:.1f} s wall, {s['runs']} runs, "
                   f"{s['steps']} steps, {s['us_per_step']:.1f} us/step (operator alone "
                   f"{s['operator_only_us_per_step']:.1f} us/step)")
-    ok = res.get("missed_steps", 0) == 0 and res.get("doubled_steps", 0) == 0
-    return 0 if ok else 1
+        if "verdict" in res:
+            for line in res["advice"]:
+                print(f"  fix: {line}")
+            print(res["verdict"])
+    from hoid.exitcodes import ExitCode
+
+    return ExitCode.OK if res.get("ready", True) else ExitCode.TIMING

@@ -30,6 +30,8 @@ class ExitCode(IntEnum):
     IO = 6
     #: some items of a batch failed (the others were processed; each failure is reported)
     PARTIAL = 7
+    #: the timing target was not met (``experiment bench``: NOT READY)
+    TIMING = 8
     #: interrupted with Ctrl-C (SIGINT)
     INTERRUPTED = 130
 
@@ -37,7 +39,8 @@ class ExitCode(IntEnum):
 EPILOG = (
     "exit status: 0 ok, 1 internal error, 2 usage error, 3 invalid input (file, key or "
     "value), 4 stopped, resumable, 5 input device lost, 6 output not writable (disk full, "
-    "read-only), 7 some items of a batch failed, 130 interrupted"
+    "read-only), 7 some items of a batch failed, 8 timing target not met (bench: NOT READY), "
+    "130 interrupted"
 )
 
 

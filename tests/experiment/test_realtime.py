@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hoid.exitcodes import ExitCode
+
 from experiment import runfile as rf
 from experiment.config import DisplayConfig
 from experiment.display import Display, Renderer
@@ -34,8 +36,12 @@ def _bench(env, *args, timeout=120):
     out = subprocess.run([sys.executable, "-m", "experiment", "bench", "--json", "--skip-session",
                           "--skip-baseline", "--video", "x11", "--size", "1920x1080", *args], cwd=ROOT, env=env,
                          capture_output=True, text=True, timeout=timeout)
-    assert out.returncode in (0, 1), out.stderr
-    return json.loads(out.stdout)
+    # 0 READY, 8 NOT READY (the timing target not met), nothing else
+    assert out.returncode in (ExitCode.OK, ExitCode.TIMING), out.stderr
+    res = json.loads(out.stdout)
+    assert res["ready"] is (out.returncode == ExitCode.OK)
+    assert res["verdict"] == "READY" if res["ready"] else res["verdict"].startswith("NOT READY: ")
+    return res
 
 
 @pytest.mark.slow
