@@ -67,7 +67,7 @@ def _parser() -> argparse.ArgumentParser:
                        "  python -m analysis batch data --out results --workers 2\n"
                        "  python -m analysis import mapping.toml --out data\n\n" + EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action="version", version=f"manctl analysis {__version__}")
+    p.add_argument("--version", action="version", version=f"manctl {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="quick look at one run file", formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog=epilog("python -m analysis run data/S01/S01_SI-ft_meas_01.parquet --json"))
@@ -84,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
                        epilog=epilog("python -m analysis batch data --out results --workers 2",
                                      "python -m analysis batch data --out results --scheduler tcp://127.0.0.1:8786"))
     b.add_argument("root", help="data folder with one sub-folder of run files per subject")
-    b.add_argument("--out", required=True, help="output folder (OUT/<subject>/ per subject, OUT/cohort/)")
+    b.add_argument("--out", required=True, help="output folder (OUT/<subject>/ per subject, OUT/_cohort/)")
     b.add_argument("--scheduler", help="address of an existing Dask scheduler "
                                        "(default: $DASK_SCHEDULER_ADDRESS, else a LocalCluster)")
     b.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default: %(default)s)")
@@ -199,16 +199,23 @@ def _cmd_subject(a) -> int:
     from analysis.output import write_outputs
     from hoid.errors import output_error
 
+    t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("always")
         res = analyse_subject(a.dir, progress=_progress, **_options(a))
+    t1 = time.perf_counter()
+    what = "tables" if a.no_report else "tables and report"
+    _progress(f"{what} -> {a.out} ...")
     try:
         folder = write_outputs(res, a.out, report=not a.no_report)
     except OSError as exc:  # disk full, read-only: name the output folder
         raise output_error(a.out, exc) from None
+    t2 = time.perf_counter()
     for f, msg in res.errors:
         print(f"refused: {msg.splitlines()[0]}", file=sys.stderr)
-    print(f"{res.subject}: {len(res.conditions)} conditions analysed in {res.wall_time:.1f} s -> {folder}")
+    # every step's own wall time, and the total the user waited (loading included)
+    print(f"{res.subject}: {len(res.conditions)} conditions analysed in {t1 - t0:.1f} s, {what} "
+          f"written in {t2 - t1:.1f} s (total {t2 - t0:.1f} s) -> {folder}")
     if not a.no_report:
         print(f"report: {folder / 'report.html'}")
     return ExitCode.PARTIAL if res.errors else ExitCode.OK

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -32,6 +33,8 @@ from hoid.errors import DataError
 __all__ = ["discover_subjects", "input_hash", "analyse_one", "run_batch", "BatchSummary", "COHORT_DIR"]
 
 COHORT_DIR = "_cohort"
+#: Dask event topic of the workers' progress lines (subject, condition, method)
+PROGRESS_TOPIC = "manctl-batch-progress"
 HASH_VERSION = "analysis-1"
 
 
@@ -105,9 +108,12 @@ def analyse_one(folder: str | os.PathLike, out: str | os.PathLike, options: Mapp
             if prev is not None:
                 prev["wall_time"] = time.perf_counter() - t0
                 return prev
+        step = _worker_progress(folder.name)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IncompleteRunWarning)  # recorded in res.skipped
-            res = analyse_subject(folder, **dict(options))
+            res = analyse_subject(folder, progress=step, **dict(options))
+        if step is not None:
+            step("tables and report" if report else "tables")
         status = "ok" if not res.errors else "partial"
         write_outputs(res, out, report=report, extra_meta={"input_hash": digest, "batch_status": status},
                       cohort_link=f"../{COHORT_DIR}/report.html")
@@ -120,6 +126,25 @@ def analyse_one(folder: str | os.PathLike, out: str | os.PathLike, options: Mapp
     finally:
         rec["wall_time"] = time.perf_counter() - t0
     return rec
+
+
+def _worker_progress(subject: str):
+    """On a Dask worker: a callable that sends each analysis step to the client (topic
+    :data:`PROGRESS_TOPIC`), so the batch shows progress inside a subject; else None."""
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except (ImportError, ValueError):
+        return None
+
+    def send(line: str) -> None:
+        try:
+            worker.log_event(PROGRESS_TOPIC, {"subject": subject, "step": line})
+        except Exception:  # progress is best effort; the analysis goes on
+            pass
+
+    return send
 
 
 @dataclass
@@ -147,9 +172,15 @@ class BatchSummary:
         for r in self.records:
             msg = f" — {r['message']}" if r.get("message") else ""
             lines.append(f"  {r['subject']:<12} {r['status']:<9} {r['wall_time']:7.1f} s{msg}")
-        n_bad = sum(r["status"] in ("failed", "partial") for r in self.records)
-        lines.append("all subjects analysed" if self.ok else
-                     f"{n_bad} subject(s) FAILED or had refused input (see above)")
+        n = {k: sum(r["status"] == k for r in self.records) for k in ("ok", "unchanged", "partial", "failed")}
+        parts = [f"{n['ok']} analysed"]
+        if n["unchanged"]:
+            parts.append(f"{n['unchanged']} unchanged (earlier results kept)")
+        if n["partial"]:
+            parts.append(f"{n['partial']} with refused input")
+        if n["failed"]:
+            parts.append(f"{n['failed']} FAILED")
+        lines.append(", ".join(parts) + ("" if self.ok else " (see above)"))
         if self.cohort_dir:
             lines.append(f"cohort report: {self.cohort_dir / 'report.html'}")
         return "\n".join(lines)
@@ -276,6 +307,18 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
                                  key=f"analyse-{f.name}-{time.time_ns()}") for f in todo]
         bar = tqdm(total=len(folders), initial=len(folders) - len(todo), desc="subjects", unit="subj",
                    disable=not progress)
+        if progress:  # the steps inside each subject, as the workers report them
+            running: dict[str, str] = {}
+
+            def on_step(event) -> None:
+                msg = event[1] if isinstance(event, tuple) else event
+                running[msg["subject"]] = msg["step"]
+                bar.set_postfix_str("; ".join(f"{k}: {v}" for k, v in sorted(running.items()))[-120:])
+
+            try:
+                client.subscribe_topic(PROGRESS_TOPIC, on_step)
+            except Exception:  # an older scheduler without topics: subject ticks only
+                pass
         for fut in as_completed(futures):
             try:
                 rec = fut.result()
@@ -283,7 +326,10 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
                 rec = {"subject": "?", "status": "failed", "message": f"{type(exc).__name__}: {exc}",
                        "wall_time": 0.0, "input_hash": "", "n_issues": 0}
             records.append(rec)
-            bar.set_postfix_str(f"{rec['subject']}: {rec['status']}")
+            if progress:
+                running.pop(rec["subject"], None)
+                bar.write(f"  {rec['subject']}: {rec['status']} in {rec.get('wall_time', 0.0):.1f} s",
+                          file=sys.stderr)
             bar.update(1)
         bar.close()
     finally:
@@ -293,6 +339,12 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
     order = {f.name: i for i, f in enumerate(folders)}
     records.sort(key=lambda r: order.get(r["subject"], len(order)))
     summary = BatchSummary(records, Path(out), 0.0, desc)
+    t1 = time.perf_counter()
+    if progress:
+        tqdm.write(f"cohort tables{' and report' if report else ''} -> {Path(out) / COHORT_DIR} ...",
+                   file=sys.stderr)
     summary.cohort_dir = write_cohort(out, summary.frame(), report=report)
+    if progress:
+        tqdm.write(f"  cohort written in {time.perf_counter() - t1:.1f} s", file=sys.stderr)
     summary.wall_time = time.perf_counter() - t0
     return summary

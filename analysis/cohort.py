@@ -24,7 +24,9 @@ STAT_QUANTITIES = {"meas_t_omega_c": "ω<sub>c,t</sub> [rad/s]", "meas_t_phase_m
 
 def cohort_dfs(dfs: pd.DataFrame) -> pd.DataFrame:
     """Cohort-average DFs: per (condition, DF, ω) the mean over subjects of the complex
-    DF, and the between-subject SD of its magnitude (inch/inch or -) and phase (deg)."""
+    DF, and the between-subject SD of its magnitude (inch/inch or -), of its log10
+    magnitude (decades: the spread as a log axis shows it) and of its phase about the
+    mean (deg)."""
     if dfs.empty:
         return pd.DataFrame()
     d = dfs.copy()
@@ -37,6 +39,8 @@ def cohort_dfs(dfs: pd.DataFrame) -> pd.DataFrame:
         rows.append({"condition": cond, "df": name, "omega": w, "n": H.size, "magnitude": abs(mu),
                      "phase_deg": float(np.degrees(np.angle(mu))),
                      "sd_magnitude": float(np.std(np.abs(H), ddof=1)) if H.size > 1 else np.nan,
+                     "sd_log10_magnitude": (float(np.std(np.log10(np.abs(H[H != 0])), ddof=1))
+                                            if np.count_nonzero(H) > 1 else np.nan),
                      "sd_phase_deg": float(np.std(ph, ddof=1)) if H.size > 1 else np.nan})
     return pd.DataFrame(rows)
 
@@ -70,14 +74,19 @@ def _cohort_df_figure(cd: pd.DataFrame, condition: str, dfs: pd.DataFrame):
         raw = dfs[(dfs["condition"] == condition) & dfs["df"].str.startswith(n)]
         am, ap = axes[0, j], axes[1, j]
         am.loglog(raw["omega"], raw["magnitude"], ".", color="0.6", ms=3, label="subjects")
-        am.fill_between(g["omega"], np.maximum(g["magnitude"] - g["sd_magnitude"], 1e-6),
-                        g["magnitude"] + g["sd_magnitude"], color="#aed6f1", alpha=0.7, label="± SD between subjects")
+        band_mag, band_ph = cohort_bands(g)
+        am.fill_between(g["omega"], *band_mag, color="#aed6f1", alpha=0.7,
+                        label="± SD between subjects (log magnitude, phase about the mean)")
         am.loglog(g["omega"], g["magnitude"], "o-", color="#1b4f72", ms=4, label="cohort mean")
-        ph = np.degrees(np.unwrap(np.radians(g["phase_deg"].to_numpy())))
-        if ph.size:
-            ph = ph - 360.0 * np.ceil((ph[0] - 90.0) / 360.0)
-        ap.fill_between(g["omega"], ph - g["sd_phase_deg"], ph + g["sd_phase_deg"], color="#aed6f1", alpha=0.7)
+        ph = wrap_phase_deg(g["phase_deg"].to_numpy())
+        ap.fill_between(g["omega"], *band_ph, color="#aed6f1", alpha=0.7)
         ap.semilogx(g["omega"], ph, "o-", color="#1b4f72", ms=4)
+        mags = np.concatenate([raw["magnitude"].to_numpy(), g["magnitude"].to_numpy()])
+        mags = mags[np.isfinite(mags) & (mags > 0)]
+        if mags.size:  # the axis spans the data, never a clipped band edge
+            am.set_ylim(mags.min() / 2.0, mags.max() * 2.0)
+        ap.set_ylim(-285.0, 105.0)
+        ap.set_yticks(np.arange(-270, 91, 90))
         am.set_title(n.replace("H_", "H ").replace("_", ","))
         ap.set_xlabel(r"$\omega$ [rad/s]")
         _style(am)
@@ -89,6 +98,28 @@ def _cohort_df_figure(cd: pd.DataFrame, condition: str, dfs: pd.DataFrame):
     fig.suptitle(f"{condition}: cohort-average describing functions")
     fig.tight_layout(rect=(0, 0.07, 1, 0.96))
     return fig
+
+
+def wrap_phase_deg(phase_deg: np.ndarray) -> np.ndarray:
+    """Phases wrapped into (−270°, 90°] (deg), the window of the subject Bode plots' first
+    point: a mean curve that crosses −180° a few times stays on the axis, never drifts by
+    turns as an unwrap over noisy high frequencies does."""
+    ph = np.asarray(phase_deg, dtype=float)
+    return ph - 360.0 * np.ceil((ph - 90.0) / 360.0)
+
+
+def cohort_bands(g: pd.DataFrame) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """The ±1 SD bands of one cohort DF (rows of :func:`cohort_dfs` sorted by ω).
+
+    Magnitude: ``|mean| · 10^(±SD of log10|H|)`` -- symmetric on a log axis and always
+    positive; phase: the wrapped mean phase ± the SD of the phases about the mean (deg).
+    """
+    mag = g["magnitude"].to_numpy(dtype=float)
+    s = g["sd_log10_magnitude"].to_numpy(dtype=float) if "sd_log10_magnitude" in g else np.full(mag.size, np.nan)
+    f = 10.0 ** np.nan_to_num(s, nan=0.0)
+    ph = wrap_phase_deg(g["phase_deg"].to_numpy())
+    sp = np.nan_to_num(g["sd_phase_deg"].to_numpy(dtype=float), nan=0.0)
+    return (mag / f, mag * f), (ph - sp, ph + sp)
 
 
 def _parameter_stats(summary: pd.DataFrame, fits: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:

@@ -16,7 +16,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from analysis.subject import ConditionResult
 
 __all__ = ["bode_figure", "bode_pngs", "bode_panels", "traces_figure", "training_figure", "spectra_figure",
-           "variance_figure", "crossover_figure", "cohort_box_figure", "METHOD_COLORS", "PAGE_WIDTH_IN", "DPI"]
+           "variance_figure", "crossover_figure", "open_loop_figure", "cohort_box_figure", "METHOD_COLORS",
+           "PAGE_WIDTH_IN", "DPI"]
 
 _C_T, _C_D, _C_N = "#c0392b", "#2471a3", "#7f8c8d"
 _MEAS = {"t": ("o", "black"), "d": ("D", "#555555")}
@@ -343,6 +344,58 @@ def crossover_figure(summary: pd.DataFrame, fits: pd.DataFrame):
     h, lab = axes[0, 0].get_legend_handles_labels()
     fig.legend(h, lab, loc="lower center", ncol=min(len(lab), 9), fontsize=10, frameon=False)
     fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return fig
+
+
+def open_loop_figure(c: "ConditionResult"):
+    """Bode plots of the measured open loops ``H_ol,t = X/E`` (and ``H_ol,d``) with the
+    crossover marked: ω_c where |H_ol| falls through 1 (dotted vertical line, a marker
+    on the unity line) and the phase margin φ_m as an arrow from −180° to the phase at
+    ω_c, with their values (:class:`hoid.metrics.Crossover` of the analysis)."""
+    d = c.dfs
+    loops = [("H_ol_t", r"target open loop $H_{ol,t}=X/E$", c.margins_t, _MEAS["t"])]
+    if "H_ol_d" in d.values:
+        loops.append(("H_ol_d", r"disturbance open loop $H_{ol,d}$", c.margins_d, _MEAS["d"]))
+    fig, axes = plt.subplots(2, len(loops), figsize=(PAGE_WIDTH_IN, 5.2), sharex="col", squeeze=False)
+    for j, (key, title, m, (mk, col)) in enumerate(loops):
+        am, ap = axes[0, j], axes[1, j]
+        H, om = np.asarray(d.values[key]), np.asarray(d.omega[key])
+        ph = _data_phase(om, H)
+        am.loglog(om, np.abs(H), mk + "-", ms=5, color=col, lw=1.0, label="measured DF")
+        ap.semilogx(om, ph, mk + "-", ms=5, color=col, lw=1.0)
+        am.axhline(1.0, color="0.4", lw=0.8)
+        # the −180° line in the turn of the data around ω_c
+        ref = -180.0
+        if m.found and np.isfinite(m.omega_c):
+            ph_c = float(np.interp(np.log(m.omega_c), np.log(om), ph))
+            ref = ph_c - m.phase_margin
+            for ax in (am, ap):
+                ax.axvline(m.omega_c, color="#8e44ad", ls=":", lw=1.2)
+            am.plot([m.omega_c], [1.0], "o", ms=8, mfc="none", mec="#8e44ad", mew=1.6,
+                    label=r"crossover $\omega_c$")
+            am.annotate(rf"$\omega_c$ = {m.omega_c:.3g} rad/s", (m.omega_c, 1.0), xytext=(6, 8),
+                        textcoords="offset points", color="#8e44ad", fontsize=10)
+            ap.annotate("", xy=(m.omega_c, ph_c), xytext=(m.omega_c, ref),
+                        arrowprops={"arrowstyle": "->", "color": "#8e44ad", "lw": 1.6})
+            ap.annotate(rf"$\phi_m$ = {m.phase_margin:.1f}°", (m.omega_c, (ph_c + ref) / 2),
+                        xytext=(6, 0), textcoords="offset points", color="#8e44ad", fontsize=10,
+                        va="center")
+        else:
+            am.set_title(title + " (no crossover)")
+        ap.axhline(ref, color="0.4", lw=0.8, ls="--")
+        if m.found:
+            am.set_title(title)
+        lo, hi = min(np.nanmin(ph), ref), max(np.nanmax(ph), ref)
+        ap.set_ylim(lo - 0.1 * (hi - lo) - 15, hi + 0.1 * (hi - lo) + 15)
+        ap.set_xlabel(r"$\omega$ [rad/s]")
+        _style(am)
+        _style(ap)
+    axes[0, 0].set_ylabel("magnitude [-]")
+    axes[1, 0].set_ylabel("phase [deg]")
+    h, lab = axes[0, 0].get_legend_handles_labels()
+    fig.legend(h, lab, loc="lower center", ncol=len(lab), frameon=False)
+    fig.suptitle(f"{c.condition}: measured open loops, crossover and phase margin")
+    fig.tight_layout(rect=(0, 0.06, 1, 0.96))
     return fig
 
 

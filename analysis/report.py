@@ -229,8 +229,8 @@ def _bode_selector(c, methods_ok: list[str]) -> str:
 def subject_report(res: "SubjectResult", tables: Mapping[str, pd.DataFrame] | None = None, *,
                    cohort_link: str | None = None) -> str:
     """HTML report of one subject (self-contained: figures are embedded PNGs)."""
-    from analysis.figures import (crossover_figure, spectra_figure, traces_figure, training_figure,
-                                  variance_figure)
+    from analysis.figures import (crossover_figure, open_loop_figure, spectra_figure, traces_figure,
+                                  training_figure, variance_figure)
     from analysis.tables import subject_tables
 
     tables = tables or subject_tables(res)
@@ -297,6 +297,8 @@ def subject_report(res: "SubjectResult", tables: Mapping[str, pd.DataFrame] | No
                            f"{html.escape(str(r['message'])[:300])}</p>")
             ok_methods = [m for m in sub.loc[sub["status"] == "ok", "method"]]
         out += ["<h3>Describing functions</h3>", _bode_selector(c, ok_methods),
+                "<h3>Open loops: crossover and phase margin</h3>",
+                _img(figure_png(open_loop_figure(c)), f"open loops {c.condition}"),
                 _img(figure_png(spectra_figure(c)), f"spectra {c.condition}")]
         if c.files:
             out.append(f"<p class='meta'>Runs: {html.escape(', '.join(c.files))}</p>")

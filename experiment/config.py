@@ -45,7 +45,8 @@ it describes the actual screen.
 Types are checked strictly: booleans must be TOML booleans (``true``/``false``, not
 ``"no"`` or ``0``), integers must be TOML integers (``1920``, not ``1920.7`` or
 ``"1920"``), numbers may be integers or floats.  A wrong key or value is refused with
-one line naming the file, the key, the value and what is allowed.
+one line naming the file, the key, the value and what is allowed (:class:`ConfigError`,
+exit status 3: an invalid input file).
 """
 
 from __future__ import annotations
@@ -57,10 +58,10 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from hoid.errors import ParameterError
+from hoid.errors import DataError, ParameterError
 
 __all__ = ["DisplayConfig", "JoystickConfig", "KeyboardConfig", "MouseConfig", "ConsoleConfig",
-           "LocalConfig", "load_config", "CONSOLES"]
+           "LocalConfig", "load_config", "ConfigError", "CONSOLES"]
 
 #: where the researcher's screens (decisions, menus) are shown
 CONSOLES = ("screen", "terminal")
@@ -182,6 +183,11 @@ class LocalConfig:
         return self.source is not None
 
 
+class ConfigError(DataError):
+    """The lab config file, one of its keys or values is invalid (an input file: exit
+    status 3, :data:`hoid.exitcodes.ExitCode.DATA`)."""
+
+
 _TABLES = ("display", "joystick", "keyboard", "mouse", "console", "timing")
 
 
@@ -214,9 +220,17 @@ def load_config(path: str | os.PathLike | None = None,
 
     Raises
     ------
-    ParameterError
+    ConfigError
         One line naming the file, the key, the value and what is allowed.
     """
+    try:
+        return _load_config(path, protocol_display)
+    except ParameterError as exc:  # the values' own checks: here they are a file's
+        raise ConfigError(str(exc)) from None
+
+
+def _load_config(path: str | os.PathLike | None,
+                 protocol_display: Mapping[str, Any] | None) -> LocalConfig:
     data: dict[str, Any] = {}
     source = None
     if path is None:

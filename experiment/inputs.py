@@ -153,11 +153,13 @@ class JoystickInput(InputDevice):
     def connected(self) -> bool:
         return self.joystick is not None
 
-    def require(self) -> None:
+    def require(self, alternative: str = ", or use --input keyboard|mouse|virtual") -> None:
+        """Raise :class:`NoJoystickError` unless the stick is connected; ``alternative``
+        ends the message with what else the command offers."""
         if not self.connected:
             want = f" matching {self.config.name!r}" if self.config.name else ""
             raise NoJoystickError(f"no joystick{want} with axis {self.config.axis} is connected; "
-                                  "plug one in, or use --input keyboard|mouse|virtual")
+                                  f"plug one in{alternative}")
 
     def handle_event(self, event: Any) -> str | None:
         pg = self._pygame

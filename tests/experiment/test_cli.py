@@ -79,7 +79,7 @@ def test_session_replay_render_through_the_cli(tmp_path, capsys):
 
 def test_version_help_and_examples():
     out = _cli("--version")
-    assert out.returncode == 0 and out.stdout.startswith("manctl experiment ")
+    assert out.returncode == 0 and out.stdout.startswith("manctl ")
     top = _cli("--help").stdout
     assert "examples:" in top and "4 stopped, resumable" in top
     for cmd in ("session", "plan", "devices", "calibrate", "latin-square", "replay", "recover",

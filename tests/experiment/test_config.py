@@ -3,9 +3,9 @@ shipped protocols pass the fail-early timing check."""
 
 import pytest
 
-from hoid.errors import ParameterError, ProtocolError
+from hoid.errors import ProtocolError
 
-from experiment.config import load_config
+from experiment.config import ConfigError, load_config
 from experiment.instructions import instruction_lines
 from experiment.protocol_adapter import load_spec
 
@@ -27,7 +27,7 @@ from experiment.protocol_adapter import load_spec
 def test_bad_values_are_refused_in_one_line(tmp_path, text, message):
     p = tmp_path / "lab.toml"
     p.write_text(text)
-    with pytest.raises(ParameterError) as exc:
+    with pytest.raises(ConfigError) as exc:  # an input file: exit status 3
         load_config(p)
     msg = str(exc.value)
     assert msg.startswith(str(p)) and message in msg and "\n" not in msg
