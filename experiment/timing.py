@@ -65,25 +65,12 @@ def timing_verdict(stats: Mapping[str, Any], limits: Mapping[str, float] | None 
     return {"ok": not reasons, "reasons": reasons, "limits": lim}
 
 
-def frame_stats(frame_t: np.ndarray, frame_ms: np.ndarray, duration: float) -> dict[str, Any]:
-    """Frames of a run: ``frames``, ``frames_per_s``, ``frame_ms_p50``/``p99`` (time to draw
-    and show one frame, ms) and ``frame_interval_ms_p99`` (ms between frame starts: how
-    stale the picture can get).
+def frame_stats(frame_t: np.ndarray, frame_ms: np.ndarray, duration: float,
+                refresh_hz: float | None = None) -> dict[str, Any]:
+    """Frames of a run (:func:`experiment.runfile.quality.frame_stats`, the one place)."""
+    from experiment.runfile.quality import frame_stats as _frame_stats
 
-    ``frame_t``: start of each frame, s since the run's t0; ``duration``: run length, s.
-    """
-    t = np.asarray(frame_t, dtype=float)
-    ms = np.asarray(frame_ms, dtype=float)
-    out: dict[str, Any] = {"frames": int(t.size),
-                           "frames_per_s": float(t.size / duration) if duration > 0 else 0.0,
-                           "frame_ms_p50": None, "frame_ms_p99": None,
-                           "frame_interval_ms_p99": None}
-    if t.size:
-        out["frame_ms_p50"] = float(np.percentile(ms, 50))
-        out["frame_ms_p99"] = float(np.percentile(ms, 99))
-    if t.size > 1:
-        out["frame_interval_ms_p99"] = float(np.percentile(np.diff(t) * 1e3, 99))
-    return out
+    return _frame_stats(frame_t, frame_ms, duration, refresh_hz)
 
 
 class realtime_priority:
