@@ -90,7 +90,12 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--reconnect-timeout", type=float, metavar="S",
                    help="s to wait for a lost joystick before stopping (default: forever; 0 headless)")
     s.add_argument("--seed", type=int, help="session seed (virtual operator remnant)")
-    s.add_argument("--quiet", action="store_true", help="no per-run lines")
+    s.add_argument("--quiet", action="store_true",
+                   help="no per-run lines and no live status line (the session log beside "
+                        "the manifest still gets every line)")
+    s.add_argument("--skip-preflight", action="store_true",
+                   help="no pre-flight timing check before the first run (demos; it never "
+                        "runs with --fast or --headless: no real-time loop or nobody to ask)")
 
     pl = _sub(sub, "plan", "print the planned session of a subject (order, runs, rule, time)",
              "python -m experiment plan --protocol bentinck2020 --subject S03")
@@ -193,7 +198,8 @@ def _session(a) -> int:
                               headless=a.headless, fast=a.fast, resume=a.resume, config=cfg,
                               seed=a.seed, reconnect_timeout=a.reconnect_timeout,
                               order_row=a.order_row, calibration_file=a.calibration,
-                              log=(lambda s: None) if a.quiet else (lambda s: print(s, flush=True)))
+                              log=(lambda s: None) if a.quiet else (lambda s: print(s, flush=True)),
+                              preflight=not a.skip_preflight, live=not a.quiet)
     except ParameterError as exc:
         raise _Usage(str(exc)) from None
     return Session(spec, opts).run()

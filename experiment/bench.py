@@ -162,7 +162,7 @@ def realtime_bench(duration: float = 128.0, protocol: str = "bentinck2020",
     t = dict(out.timing)
     from experiment.preflight import judge
 
-    check = judge(out.timing, spec.timing_limits, rendered=True)
+    check = judge(out.timing, spec.timing.limits(), rendered=True)
     t.update(duration_s=duration, video=video, size=list(size_shown), fullscreen=fullscreen,
              loop=loop, timing_ok=out.timing_verdict.get("ok"), ready=check.ok,
              not_ready=check.reasons, advice=check.advice)

@@ -41,6 +41,8 @@ it describes the actual screen.
     spin_s = 0.0005           # last part of each control-step wait spent spinning
     priority = "fifo"         # SCHED_FIFO real-time priority for the control thread
                               # during runs (needs rtprio rights; refused -> "normal", recorded)
+    max_repeats = 3           # runs of one condition repeated for timing before the
+                              # researcher decides (repeat again or quit)
 
 Types are checked strictly: booleans must be TOML booleans (``true``/``false``, not
 ``"no"`` or ``0``), integers must be TOML integers (``1920``, not ``1920.7`` or
@@ -71,7 +73,7 @@ _KINDS = {"index": "int", "width_px": "int", "height_px": "int", "fullscreen": "
           "screen_width_in": "number", "orientation": "str", "time_scale_in_per_s": "number",
           "refresh_hz": "number", "axis": "int", "sign": "int", "gain": "number",
           "dead_zone": "number", "name": "str", "tau": "number", "researcher": "str",
-          "spin_s": "number", "priority": "str"}
+          "spin_s": "number", "priority": "str", "max_repeats": "int"}
 _ALLOWED = {"int": "an integer (e.g. 1920; not 1920.7 or \"1920\")",
             "bool": "true or false (a TOML boolean; not \"no\", \"yes\", 0 or 1)",
             "number": "a finite number (e.g. 20.9)", "str": "a string"}
@@ -175,6 +177,7 @@ class LocalConfig:
     console: ConsoleConfig = field(default_factory=ConsoleConfig)
     spin_s: float = 0.0005
     priority: str = "fifo"  # measured: 0 missed steps vs 12 at "normal" (docs/benchmarks.md)
+    max_repeats: int = 3  # timing repeats per condition before the researcher decides
     source: str | None = None
 
     @property
@@ -271,9 +274,14 @@ def _load_config(path: str | os.PathLike | None,
     where = f"{file} [timing]"
     if not isinstance(timing, Mapping):
         raise ParameterError(f"{where} = {timing!r} is invalid; allowed: a table")
-    bad = [k for k in timing if k not in ("spin_s", "priority")]
+    bad = [k for k in timing if k not in ("spin_s", "priority", "max_repeats")]
     if bad:
-        raise ParameterError(f"{where}: unknown key {bad[0]!r}; allowed: spin_s, priority")
+        raise ParameterError(f"{where}: unknown key {bad[0]!r}; allowed: spin_s, priority, "
+                             "max_repeats")
+    reps = _typed(where, "max_repeats", timing["max_repeats"]) if "max_repeats" in timing \
+        else cfg.max_repeats
+    if reps < 1:
+        raise ParameterError(f"{where}: max_repeats={reps!r} is invalid; allowed: an integer >= 1")
     spin = _typed(where, "spin_s", timing["spin_s"]) if "spin_s" in timing else cfg.spin_s
     if not 0 <= spin < 0.01:
         raise ParameterError(f"{where}: spin_s={spin!r} is invalid; allowed: 0 <= spin_s < 0.01 "
@@ -281,4 +289,4 @@ def _load_config(path: str | os.PathLike | None,
     prio = _typed(where, "priority", timing["priority"]) if "priority" in timing else cfg.priority
     if prio not in ("normal", "fifo"):
         raise ParameterError(f"{where}: priority={prio!r} is invalid; allowed: 'normal', 'fifo'")
-    return replace(cfg, spin_s=spin, priority=prio)
+    return replace(cfg, spin_s=spin, priority=prio, max_repeats=reps)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from hoid.errors import DataError
 from hoid.names import safe_path
@@ -47,11 +47,28 @@ class Manifest:
     status ``timing`` also holds its ``timing_verdict``), ``breaks`` (list), ``events``
     (list of ``{utc, what}``; ``stopped`` events give the ``reason``: ``window closed``,
     ``SIGTERM``, ``researcher quit``, ``joystick not reconnected``, ``stop_after_runs``).
+
+    **Session events are emitted here, in one place.** :meth:`event` records an event
+    (``stopped``, ``complete``, ``condition done`` -- the switch from training to
+    measurement --, ``continue training``, ``break``, ``preflight``, ``timing repeats``)
+    and :meth:`add_run` / :meth:`finish_run` a run's start and end; each is handed to
+    every callable registered with :meth:`listen` (the researcher's live console and
+    session log, event markers for other recordings) as one dict with ``utc`` and
+    ``what`` (``run started`` / ``run ended`` for runs, with the run's record).
     """
 
     def __init__(self, path: Path, data: dict[str, Any]):
         self.path = Path(path)
         self.data = data
+        self._listeners: list[Callable[[dict[str, Any]], None]] = []
+
+    def listen(self, listener: Callable[[dict[str, Any]], None]) -> None:
+        """Hand every later session event to ``listener`` (see the class docstring)."""
+        self._listeners.append(listener)
+
+    def _emit(self, record: dict[str, Any]) -> None:
+        for listener in self._listeners:
+            listener(record)
 
     # ------------------------------------------------------------------ lifecycle
     @classmethod
@@ -94,7 +111,10 @@ class Manifest:
                                                  allow_nan=True).encode())
 
     def event(self, what: str, **kw: Any) -> None:
-        self.data["events"].append({"utc": utc_now(), "what": what, **kw})
+        """Record a session event (saved with the next :meth:`save`) and emit it."""
+        rec = {"utc": utc_now(), "what": what, **kw}
+        self.data["events"].append(rec)
+        self._emit(rec)
 
     # ------------------------------------------------------------------ accessors
     @property
@@ -134,6 +154,7 @@ class Manifest:
                "n_samples": None, "ended_utc": None, "reason": None, **fields}
         self.runs.append(rec)
         self.save()
+        self._emit({"utc": utc_now(), "what": "run started", **rec})
         return rec
 
     def finish_run(self, run_index: int, **fields: Any) -> dict[str, Any]:
@@ -143,4 +164,5 @@ class Manifest:
         if rec.get("ended_utc") is None:
             rec["ended_utc"] = utc_now()
         self.save()
+        self._emit({"utc": utc_now(), "what": "run ended", **rec})
         return rec

@@ -140,16 +140,77 @@ def probe(spec, display, *, priority: str, spin_s: float, worker: Any = None,
     tmp = Path(tempfile.mkdtemp(prefix="manctl-preflight-"))
     t0 = time.monotonic()
     try:
-        req = RunRequest(cond, "training", cond.realisations[0], 1, 1,
+        req = RunRequest(cond, "training", cond.condition.target_realisations[0], 1, 1,
                          tmp / "P_preflight_train_r001.parquet", {"subject": "P"}, seed=1)
         out = execute_run(short, req, VirtualInput(OperatorFactory()), display=display,
                           realtime=True, spin_s=spin_s, priority=priority, worker=worker)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    c = judge(out.timing, getattr(spec, "timing_limits", None), rendered=display is not None)
+    c = judge(out.timing, spec.timing.limits(), rendered=display is not None)
     c.timing["status"] = out.status
     if out.status not in ("complete", "timing"):  # window closed, Esc: the caller stops
         c.ok = False
         c.reasons.insert(0, f"the probe run ended as {out.status}: {out.reason}")
     c.duration_s = time.monotonic() - t0
     return c
+
+
+class SessionPreflight:
+    """The pre-flight check of a session; mixed into :class:`experiment.session.Session`
+    (its ``spec``, ``opt``, ``screens``, ``display`` and control worker).
+
+    Runs before the first run and after every resume, when a real-time loop will run and
+    a researcher is there: not in ``--fast`` sessions (no real-time loop: ``make demo``
+    stays as fast as before), not headless (nobody to choose), not with
+    ``--skip-preflight`` (demos).  Each check and each choice is a manifest event
+    ``preflight``.
+    """
+
+    def _preflight(self, m) -> None:
+        from experiment.screens import StopSession
+
+        opt = self.opt
+        skipped = ("--fast: no real-time loop" if opt.fast else
+                   "--skip-preflight" if not opt.preflight else
+                   "unattended (headless)" if opt.headless or self.display is None else None)
+        if skipped:
+            m.event("preflight", skipped=skipped)
+            m.save()
+            opt.log(f"pre-flight timing check skipped ({skipped})")
+            return
+        first = next((c for c in m.order if not m.conditions[c]["done"]), m.order[0])
+        attempt = 0
+        while True:
+            attempt += 1
+            self.screens.show("preflight", "Please wait",
+                              ["Checking the set-up.", "The first run will start shortly."])
+            self._ensure_worker()
+            check = probe(self.spec, self.display, priority=opt.config.priority,
+                          spin_s=opt.config.spin_s, worker=self._worker, condition=first)
+            if self.screens.stop_reason is not None or check.timing.get("status") == "aborted":
+                raise StopSession(self.screens.stop_reason or "window closed")
+            rec = {**check.record(), "attempt": attempt}
+            opt.log(f"pre-flight timing check ({check.duration_s:.0f} s, condition {first}) "
+                    f"{'passed' if check.ok else 'FAILED'}: {check.summary()}")
+            if check.ok:
+                m.event("preflight", **rec, choice="passed")
+                m.save()
+                return
+            for r in check.reasons:
+                opt.log(f"   {r}")
+            for a in check.advice:
+                opt.log(f"   fix: {a}")
+            choice = self.screens.ask_researcher(
+                "preflight-failed", "Researcher: set-up check",
+                ["The set-up check did not pass.",
+                 "The details and the likely fix are in the researcher's terminal."],
+                {"r": "retry the check", "c": "continue (warning recorded)", "q": "quit"},
+                auto="continue (warning recorded)")
+            m.event("preflight", **rec, choice=choice)
+            m.save()
+            opt.log(f"pre-flight: researcher chose: {choice}")
+            if choice.startswith("retry"):
+                continue
+            if choice.startswith("quit"):
+                raise StopSession("researcher quit")
+            return

@@ -69,6 +69,8 @@ class LoopResult:
     frame_k: list[int] = field(default_factory=list)
     frame_ms: list[float] = field(default_factory=list)
     io_error: dict[str, str] | None = None
+    #: when each key or mouse event reached the window's queue, s since t0 (input age)
+    event_t: list[float] = field(default_factory=list)
 
 
 _FORWARD: set[int] = set()
@@ -97,7 +99,8 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
                    poll_events: Callable[[], list], window_device: Any,
                    on_frame: Callable[[int], None] | None = None,
                    loop: str = "process", worker: "ControlWorker | None" = None,
-                   confirm: Callable[[bool], None] | None = None) -> LoopResult:
+                   confirm: Callable[[bool], None] | None = None,
+                   on_progress: Callable[[int, np.ndarray], None] | None = None) -> LoopResult:
     """Run the control loop in its own process (or thread) and draw frames meanwhile.
 
     Parameters
@@ -123,6 +126,10 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
     confirm : callable, optional
         Called with True when the Esc confirmation is asked and False when it is
         answered, instead of drawing it over the subject's display.
+    on_progress : callable, optional
+        Called about twice a second (window side) with the steps done so far and the
+        control columns (rows in :data:`~experiment.control_step.CONTROL_COLUMNS` order;
+        read only the first ``k_done``): the researcher's live status line.
     """
     if loop not in ("process", "thread"):
         raise ValueError(f"loop={loop!r}; run_controlled runs 'process' or 'thread'")
@@ -184,10 +191,19 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
     # close or Esc pressed while it starts must still reach this run
     held: list | None = []
 
+    import pygame as _pg
+
+    timed = {_pg.KEYDOWN, _pg.KEYUP, _pg.MOUSEMOTION}
+    t_start = [0.0]  # t0 on the perf_counter clock, once known
+
     def pump() -> None:
         for ev in poll_events():
             window_device.handle_event(ev)
             if held is None:
+                if ev.type in timed:  # when it reached SDL's queue, s since t0
+                    queued = max(0, _pg.time.get_ticks() - getattr(ev, "timestamp", 0)) / 1e3 \
+                        if getattr(ev, "timestamp", 0) else 0.0
+                    res.event_t.append(time.perf_counter() - t_start[0] - queued)
                 send(ev)
             else:
                 held.append(ev)
@@ -218,6 +234,7 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
             send(ev)
         held = None
         t0 = clock() + _LEAD_S
+        t_start[0] = t0
         res.t0_unix = time.time() + _LEAD_S
         state[rc.T0], state[rc.T0_UNIX] = t0, res.t0_unix
         journal = make_journal(res.t0_unix)
@@ -227,8 +244,12 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
         next_frame = 0.0
         i = 0
         asking = False  # the Esc confirmation is being asked (shown by ``confirm``)
+        next_progress = 0.0
         while state[rc.DONE] == 0.0 and proc.is_alive():
             now = clock() - t0
+            if on_progress is not None and now >= next_progress:
+                on_progress(int(state[rc.K_DONE]), ctrl)
+                next_progress = now + 0.5
             if render and now >= next_frame:
                 kd = int(state[rc.K_DONE])
                 k = max(kd - 1, 0)

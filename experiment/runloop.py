@@ -135,7 +135,8 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                 on_step: Callable[[int], None] | None = None,
                 on_frame: Callable[[int], None] | None = None,
                 loop: str = "process", worker: ControlWorker | None = None,
-                confirm: Callable[[bool], None] | None = None) -> RunOutcome:
+                confirm: Callable[[bool], None] | None = None,
+                on_progress: Callable[[int, np.ndarray], None] | None = None) -> RunOutcome:
     """Run one tracking run and write its run file.
 
     Parameters
@@ -169,6 +170,10 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
         subject's screen: called with True when it is asked, False when it is answered
         (e.g. the researcher's terminal). Without it the question is drawn over the
         tracking display. Only the control-process and thread loops use it.
+    on_progress : callable, optional
+        The researcher's live view: called about twice a second with the steps done and
+        the control columns (:func:`experiment.realtime.run_controlled`); control-process
+        and thread loops only.
     """
     if loop not in LOOPS:
         raise ValueError(f"loop={loop!r}; allowed: {', '.join(LOOPS)}")
@@ -217,7 +222,7 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                 ctrl_out={c: cols[c] for c in CONTROL_COLUMNS}, make_journal=make_journal,
                 batch=batch, display=display if render else None, display_mode=cond.condition.display,
                 poll_events=poll_events, window_device=device, on_frame=on_frame, loop=use,
-                worker=worker, confirm=confirm)
+                worker=worker, confirm=confirm, on_progress=on_progress)
     except _JournalFailed as jf:  # the journal could not even be created: nothing recorded
         exc = jf.args[0]
         return RunOutcome("partial", req.path, 0,
@@ -266,9 +271,15 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
                   f"{res.io_error['error']}")
     out = {c: a[:n_done] for c, a in cols.items()}
     timing = rf.timing_stats(out["lateness"], fs, out["t_wall"])
-    frames = frame_stats(res.frame_t, res.frame_ms, n_done / fs)
+    frames = frame_stats(res.frame_t, res.frame_ms, n_done / fs,
+                         (meta.get("display") or {}).get("refresh_hz"))
     timing.update(t0_unix=res.t0_unix, mode="realtime" if realtime else "fast", spin_s=spin_s,
                   priority=res.priority, loop=loop, **frames)
+    if realtime:  # the set-up's own delays (experiment.runfile.quality); none in fast mode
+        from experiment.runfile.quality import display_delay, input_age
+
+        timing.update(display_delay(res.frame_t, res.frame_k, res.frame_ms, out["t_wall"]))
+        timing.update(input_age(res.event_t, out["t_wall"]))
     verdict = timing_verdict(timing, limits, realtime=realtime)
     if status == "complete" and not verdict["ok"]:
         status = "timing"

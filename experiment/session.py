@@ -26,7 +26,7 @@ Exit codes of :meth:`Session.run` (:class:`hoid.exitcodes.ExitCode`): 0 finished
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -42,7 +42,9 @@ from experiment.config import LocalConfig
 from experiment.inputs import (InputDevice, JoystickInput, KeyboardInput, MouseInput,
                                VirtualInput, prepare_sdl_environment)
 from experiment.manifest_writer import Manifest, SessionExistsError
+from experiment.live import LOG_NAME, SessionLog, event_line
 from experiment.plan import SessionSpec
+from experiment.preflight import SessionPreflight
 from experiment.recovery import new_manifest, resume_manifest
 from experiment.scheduler import next_action
 from experiment.screens import Screens, StopSession, stop_on_sigterm
@@ -67,6 +69,11 @@ class SessionOptions:
     ``calibration_file``: a calibration from ``python -m experiment calibrate``.
     ``on_step``: called with the sample index during runs; ``on_screen``: with the
     name of every screen shown (tests, demos).
+    ``preflight``: the pre-flight timing check before the first run and after a resume
+    (:class:`experiment.preflight.SessionPreflight`; ``--skip-preflight`` sets it False).
+    ``live``: the live status line during each real-time run (:mod:`experiment.live`;
+    the command line sets it unless ``--quiet``).  Every line given to ``log`` is also
+    written to the session log beside the manifest.
     """
 
     data_dir: Path
@@ -85,6 +92,8 @@ class SessionOptions:
     on_step: Callable[[int], None] | None = None
     on_screen: Callable[[str], None] | None = None
     log: Callable[[str], None] = print
+    preflight: bool = True
+    live: bool = False
 
     def __post_init__(self) -> None:
         self.data_dir = Path(self.data_dir)
@@ -112,7 +121,7 @@ def software_info() -> dict[str, Any]:
     return software(pygame=pygame.version.ver, sdl=".".join(map(str, pygame.get_sdl_version())))
 
 
-class Session(SessionRuns, SessionScreens):
+class Session(SessionRuns, SessionScreens, SessionPreflight):
     """One subject's session (see the module docstring).
 
     Parameters
@@ -126,8 +135,10 @@ class Session(SessionRuns, SessionScreens):
     def __init__(self, spec: SessionSpec, options: SessionOptions,
                  device: InputDevice | None = None):
         self.spec = spec
-        self.opt = options
         self.subject_dir = safe_path(options.data_dir, options.subject)
+        # every line for the researcher also goes to the session log beside the manifest
+        options = replace(options, log=SessionLog(options.log, self.subject_dir / LOG_NAME))
+        self.opt = options
         self.manifest_path = Manifest.path_for(options.data_dir, options.subject)
         self.device = device
         self._worker = None  # the control process kept for the session's real-time runs
@@ -210,8 +221,10 @@ class Session(SessionRuns, SessionScreens):
                     m = new_manifest(spec, self.manifest_path, subject=opt.subject,
                                      input_kind=opt.input_kind, seed=opt.seed, fast=opt.fast,
                                      order_row=opt.order_row, extra_plan=self._plan_extra())
+                m.listen(self._on_event)
                 calibration_for_session(self.screens, self.device, m, headless=opt.headless,
                                         file=opt.calibration_file)
+                self._preflight(m)
                 return self._loop(m)
             except StopSession as stop:
                 if m is not None:
@@ -223,6 +236,13 @@ class Session(SessionRuns, SessionScreens):
                 if self._worker is not None:
                     self._worker.close()
                     self._worker = None
+                self.opt.log.close()
+
+    def _on_event(self, ev: dict[str, Any]) -> None:
+        """A session event on the researcher's console (and so in the session log)."""
+        line = event_line(ev)
+        if line is not None:
+            self.opt.log(line)
 
     def _ensure_worker(self) -> None:
         """Keep one control process for the session's real-time runs: its start (about

@@ -5,8 +5,11 @@ tracking run the scheduler asked for: the "ready" gate and countdown, the run's
 manifest record (``running``, then its outcome), :func:`experiment.runloop.execute_run`,
 and what each status means for the session.  A complete training run may end the
 condition's training (:func:`experiment.scheduler.steady_after`); an ``aborted`` run is
-kept and repeated; a ``timing`` run (the control loop missed the protocol's limits) is
-reported at once, does not count for the training rule and is repeated; an ``invalid``
+kept and repeated; a ``timing`` run (the control loop missed the protocol's limits)
+does not count for the training rule and is repeated: the subject sees only that the
+next run will start shortly, the numbers and the likely fix go to the researcher's
+console, and after ``[timing] max_repeats`` such runs of a condition (lab config,
+default 3) the researcher decides whether to repeat again or to quit; an ``invalid``
 run (joystick lost) waits for the joystick; a run whose data cannot be written stops
 the session (:class:`hoid.errors.OutputError`).  Repeats need no bookkeeping here: the
 scheduler counts only complete runs.
@@ -22,6 +25,7 @@ from hoid.provenance import utc_now
 
 from experiment import runfile as rf
 from experiment.inputs import JoystickInput
+from experiment.live import LiveStatus, run_line
 from experiment.manifest_writer import Manifest
 from experiment.recovery import finish_condition
 from experiment.runloop import RunOutcome, RunRequest, execute_run
@@ -55,8 +59,10 @@ class SessionRuns:
         if verdict is None and out.status == "timing":
             verdict = rf.read_meta(out.path).get("timing_verdict")
         self._record(m, idx, out, verdict)
-        self.opt.log(f"run {idx:3d} {cond.condition.id:>12s} {act.phase:15s} {out.status:9s} "
-                     f"rms_e={out.rms_e if out.rms_e is None else round(out.rms_e, 4)}  ({where})")
+        counts = {"complete": f"counts for {act.phase}", "timing": "not counted, repeated",
+                  "aborted": "not counted, repeated", "invalid": "not counted, repeated"}
+        self.opt.log(run_line(idx, cond.condition.id, act.phase, out,
+                              counts.get(out.status, "not counted")) + f"  ({where})")
         if out.io_error is not None:
             self._stop_on_disk_failure(idx, out)
         return self._after(m, act, cond, idx, out, verdict)
@@ -74,12 +80,21 @@ class SessionRuns:
                          safe_path(self.subject_dir, name), base_meta, seed)
         self._ensure_worker()
         console = self.screens.console
-        return execute_run(self.spec, req, self.device, display=self.display,
-                           realtime=not opt.fast, spin_s=opt.config.spin_s,
-                           priority=opt.config.priority,
-                           poll_events=None if self.display is not None else (lambda: []),
-                           on_step=opt.on_step, worker=self._worker,
-                           confirm=console.run_confirmation if console is not None else None)
+        live = None
+        if not opt.fast:  # the researcher's live status line of this run
+            live = LiveStatus(f"run {idx} {cond.condition.id} {act.phase}",
+                              self.spec.timing.duration, self.spec.timing.fs, enabled=opt.live)
+        try:
+            return execute_run(self.spec, req, self.device, display=self.display,
+                               realtime=not opt.fast, spin_s=opt.config.spin_s,
+                               priority=opt.config.priority,
+                               poll_events=None if self.display is not None else (lambda: []),
+                               on_step=opt.on_step, worker=self._worker,
+                               confirm=console.run_confirmation if console is not None else None,
+                               on_progress=live.update if live is not None else None)
+        finally:
+            if live is not None and live.close():
+                self.opt.log.write(f"run {idx:3d} live: {live.text}")
 
     def _record(self, m: Manifest, idx: int, out: RunOutcome, verdict: dict[str, Any] | None
                 ) -> None:
@@ -130,12 +145,7 @@ class SessionRuns:
                 raise StopSession("researcher quit")
             return None
         if out.status == "timing":
-            reasons = list((verdict or {}).get("reasons") or ["timing limits not met"])
-            self.opt.log(f"run {idx:3d} TIMING: {'; '.join(reasons)}; not counted, repeated")
-            self.screens.wait_key("score", "Run repeated: timing", [
-                "The computer could not keep the 100 Hz control loop on time.",
-                *reasons[:3], "This run does not count; it will be repeated."], warn=True,
-                footer="Press Enter when you are ready for the next run")
+            self._timing_repeat(m, cond.condition.id, idx, out, verdict)
             return None
         if act.phase == "training":
             sel = steady_after(self.spec, m.runs, cond.condition.id)
@@ -148,3 +158,36 @@ class SessionRuns:
         if m.conditions[cond.condition.id]["done"]:
             self._gate = True  # the next run is another condition's
         return None
+
+    def _timing_repeat(self, m: Manifest, name: str, idx: int, out: RunOutcome,
+                       verdict: dict[str, Any] | None) -> None:
+        """A run that missed the timing limits: the numbers and the likely fix to the
+        researcher, a neutral screen to the subject, the researcher's decision after
+        ``[timing] max_repeats`` of them in this condition."""
+        from experiment.preflight import advice
+
+        reasons = list((verdict or {}).get("reasons") or ["timing limits not met"])
+        cap = self.opt.config.max_repeats
+        since = max([e.get("after_run", 0) for e in m.data["events"]
+                     if e.get("what") == "timing repeats" and e.get("condition") == name] or [0])
+        n = sum(1 for r in m.runs if r["condition"] == name and r["status"] == "timing"
+                and r["run_index"] > since)
+        self.opt.log(f"run {idx:3d} TIMING ({name}, {n} of {cap} repeats): {'; '.join(reasons)}; "
+                     "not counted, repeated")
+        for a in advice(out.timing)[:2]:
+            self.opt.log(f"   fix: {a}")
+        if n < cap:
+            self.screens.wait_key("next-run", "Please wait", ["The next run will start shortly."],
+                                  footer="Press Enter when you are ready for the next run")
+            return
+        choice = self.screens.ask_researcher(
+            "timing-repeats", "Researcher: set-up check",
+            ["Several runs in a row could not be recorded properly.",
+             "The details and the likely fix are in the researcher's terminal."],
+            {"r": f"repeat the run (up to {cap} more timing repeats)",
+             "q": "quit (fix the PC, then --resume)"},
+            auto="quit (fix the PC, then --resume)", warn=False)
+        m.event("timing repeats", condition=name, repeats=n, after_run=idx, choice=choice)
+        m.save()
+        if choice.startswith("quit"):
+            raise StopSession("researcher quit")

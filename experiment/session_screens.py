@@ -104,9 +104,10 @@ class SessionScreens:
     def _break(self, m: Manifest, after: str) -> None:
         t0 = time.monotonic()
         how = self.screens.break_timer(self.spec.plan.break_s)
-        m.data["breaks"].append({"after_condition": after, "planned_s": self.spec.plan.break_s,
-                                 "taken_s": round(time.monotonic() - t0, 1), "ended": how,
-                                 "utc": utc_now()})
+        rec = {"after_condition": after, "planned_s": self.spec.plan.break_s,
+               "taken_s": round(time.monotonic() - t0, 1), "ended": how, "utc": utc_now()}
+        m.data["breaks"].append(rec)
+        m.event("break", **{k: v for k, v in rec.items() if k != "utc"})
         m.save()
         self._gate = True
 

@@ -139,6 +139,7 @@ def main():
 
         opts = SessionOptions(data, subject, input_kind="joystick" if stick else "keyboard",
                               config=LocalConfig(), on_screen=on_screen, log=lambda s: None,
+                              preflight=False,  # tested in test_lab_session.py
                               calibration_file=cal_file,
                               stop_after_runs=1 if target == "gate" else None)
         s = Session(spec, opts)

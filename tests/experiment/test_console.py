@@ -50,7 +50,8 @@ def test_decision_on_the_terminal(tmp_path, smoke_spec):
 
     cfg = LocalConfig(console=ConsoleConfig(researcher="terminal"))
     opts = SessionOptions(tmp_path, "S01", input_kind="keyboard", config=cfg,
-                          on_screen=on_screen, log=lines.append)
+                          on_screen=on_screen, log=lines.append,
+                          preflight=False)  # the pre-flight check: test_lab_session.py
     s = Session(spec, opts)
     with os.fdopen(r) as stream:
         s.screens.console = TerminalConsole(lines.append, stream)

@@ -66,7 +66,8 @@ def test_attended_session_screens_and_calibration(tmp_path, smoke_spec, stick):
             _key(pygame.K_RETURN)
 
     opts = SessionOptions(tmp_path, "S01", input_kind="joystick", headless=False,
-                          stop_after_runs=2, on_screen=on_screen, log=lambda s: None)
+                          stop_after_runs=2, on_screen=on_screen, log=lambda s: None,
+                          preflight=False)  # the pre-flight check: test_lab_session.py
     assert Session(spec, opts).run() == ExitCode.RESUMABLE
     m = json.loads((tmp_path / "S01" / "session.json").read_text())
     cal = m["calibration"]
@@ -105,7 +106,7 @@ def test_calibration_without_sweep_is_refused_not_replaced(tmp_path, smoke_spec,
             pygame.event.post(pygame.event.Event(pygame.QUIT))
 
     opts = SessionOptions(tmp_path, "S02", input_kind="joystick", on_screen=on_screen,
-                          log=lambda s: None)
+                          log=lambda s: None, preflight=False)
     assert Session(spec, opts).run() == ExitCode.RESUMABLE  # closed at the ready gate
     cal = json.loads((tmp_path / "S02" / "session.json").read_text())["calibration"]
     assert cal["method"] == "default (chosen after a refused sweep)"
