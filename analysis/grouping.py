@@ -78,17 +78,42 @@ def forcing_groups(name: str, runs: Sequence[Any]) -> tuple[list[tuple[str, list
 
 
 def run_quality(meta: Mapping[str, Any], file: str) -> dict[str, Any]:
-    """One row of the run-quality table from a run's metadata (docs/run-format.md)."""
+    """One row of the run-quality table from a run's metadata (docs/run-format.md).
+
+    Step timing, frame statistics (frames/s, frame-interval p99, frames skipped) and the
+    set-up's own delays (:mod:`experiment.runfile.quality`); the timing verdict is
+    ``"ok"``, the reasons it failed, or ``"n/a"`` where no real-time loop ran (fast
+    mode: ``timing_ok`` None, no frames).  Frames skipped of files written before they
+    were recorded are recomputed from the frame times.
+    """
+    from experiment.runfile.quality import frame_stats, quality_of
+
     t = meta.get("timing") or {}
     verdict = meta.get("timing_verdict") or {}
+    q = quality_of(meta)
+    fr = meta.get("frames") or {}
+    if q["frames_skipped"] is None and fr.get("t"):
+        rate = (meta.get("display") or {}).get("refresh_hz")
+        q.update({k: v for k, v in frame_stats(fr["t"], fr.get("ms", []), meta.get("duration") or 0.0,
+                                               rate).items() if q.get(k) is None})
+    realtime = t.get("mode") == "realtime"
+    if not realtime:
+        ok, why = None, "n/a" if t.get("mode") else ""
+    else:
+        ok = verdict.get("ok") if verdict else None
+        why = ("ok" if ok else "; ".join(verdict.get("reasons", []))) if verdict else ""
     return {"file": file, "condition": (meta.get("condition") or {}).get("name", ""),
             "phase": meta.get("phase", ""), "status": meta.get("status", ""),
             "status_reason": meta.get("status_reason") or "",
             "missed_steps": t.get("missed_steps"), "doubled_steps": t.get("doubled_steps"),
             "lateness_p99_ms": t.get("lateness_p99_ms"), "lateness_max_ms": t.get("lateness_max_ms"),
-            "timing_mode": t.get("mode", ""),
-            "timing_ok": verdict.get("ok") if verdict else None,
-            "timing_reasons": "; ".join(verdict.get("reasons", [])) if verdict else ""}
+            "frames_per_s": q["frames_per_s"] if realtime else None,
+            "frame_interval_ms_p99": q["frame_interval_ms_p99"] if realtime else None,
+            "frames_skipped": q["frames_skipped"] if realtime else None,
+            "input_age_ms_p50": q["input_age_ms_p50"], "input_age_ms_p99": q["input_age_ms_p99"],
+            "display_delay_ms_p50": q["display_delay_ms_p50"],
+            "display_delay_ms_p99": q["display_delay_ms_p99"],
+            "timing_mode": t.get("mode", ""), "timing_ok": ok, "timing_reasons": why}
 
 
 def training_curve(manifest: Mapping[str, Any] | None) -> list[dict[str, Any]]:

@@ -165,7 +165,57 @@ UNITS = PARAMETER_UNITS
 _QUALITY_COLS = {"condition": "condition", "file": "run file", "used": "used", "status": "status",
                  "status_reason": "reason", "missed_steps": "missed steps", "doubled_steps": "doubled steps",
                  "lateness_p99_ms": "lateness p99 [ms]", "lateness_max_ms": "lateness max [ms]",
+                 "frames_per_s": "frames/s", "frame_interval_ms_p99": "frame interval p99 [ms]",
+                 "frames_skipped": "frames skipped",
+                 "input_age_ms_p50": "input → step p50 [ms]", "input_age_ms_p99": "input → step p99 [ms]",
+                 "display_delay_ms_p50": "step → frame p50 [ms]",
+                 "display_delay_ms_p99": "step → frame p99 [ms]",
                  "timing_mode": "clock", "timing_ok": "timing ok", "timing_reasons": "timing verdict"}
+#: run-quality columns that mean nothing without a real-time loop ("n/a" in fast mode)
+_REALTIME_COLS = ("missed_steps", "doubled_steps", "lateness_p99_ms", "lateness_max_ms",
+                  "frames_per_s", "frame_interval_ms_p99", "frames_skipped", "input_age_ms_p50",
+                  "input_age_ms_p99", "display_delay_ms_p50", "display_delay_ms_p99", "timing_ok",
+                  "timing_reasons")
+
+
+def _quality_view(q: pd.DataFrame) -> pd.DataFrame:
+    """The run-quality table as shown: "n/a" in the real-time columns of fast-mode runs."""
+    v = q.copy()
+    fast = v.get("timing_mode", pd.Series("", index=v.index)) == "fast"
+    for c in _REALTIME_COLS:
+        if c in v.columns:
+            v[c] = v[c].astype(object)
+            v.loc[fast, c] = "n/a"
+    return v
+
+
+def delay_statement(q: pd.DataFrame, fits: pd.DataFrame) -> str:
+    """How much of the identified τ_v the set-up's own measured delay accounts for.
+
+    The set-up's delay: input event → control step (p50) plus control step → end of the
+    frame that shows it (p50), medians over the real-time runs used; τ_v: the median of
+    the successful fits' τ_v.  The display's scan-out and the monitor's own processing are
+    not in it (a photodiode measures them, docs/experiment.md).
+    """
+    rt = q[q.get("timing_mode", pd.Series("", index=q.index)) == "realtime"] if len(q) else q
+    if "used" in rt.columns:
+        rt = rt[rt["used"].fillna(False).astype(bool)]
+    disp = pd.to_numeric(rt.get("display_delay_ms_p50", pd.Series(dtype=float)), errors="coerce").dropna()
+    if disp.empty:
+        return ("<p class='meta'>The set-up's own delay: n/a (no real-time run with frames among the runs "
+                "used).</p>")
+    inp = pd.to_numeric(rt.get("input_age_ms_p50", pd.Series(dtype=float)), errors="coerce").dropna()
+    d_in = float(inp.median()) if len(inp) else 0.0
+    d = float(disp.median()) + d_in
+    tau = pd.to_numeric(fits.loc[fits["status"] == "ok", "p_tau_v"], errors="coerce").dropna() \
+        if len(fits) and "p_tau_v" in fits.columns else pd.Series(dtype=float)
+    parts = (f"input event → control step p50 {fmt(d_in)} ms" if len(inp) else
+             "input read by the control step itself") + f", control step → frame p50 {fmt(float(disp.median()))} ms"
+    share = (f", {100.0 * d / 1e3 / float(tau.median()):.0f} % of the identified τ<sub>v</sub> "
+             f"(median of the fits: {fmt(float(tau.median()))} s)") if len(tau) and tau.median() > 0 else ""
+    return (f"<p class='meta'>The set-up's own delay measured in the runs used: {d:.1f} ms ({parts}){share}. "
+            "The display's scan-out and the monitor's own processing come on top; a photodiode on the "
+            "screen measures them (docs/experiment.md).</p>")
 
 
 def _params(fits: pd.DataFrame) -> list[str]:
@@ -254,8 +304,10 @@ def subject_report(res: "SubjectResult", tables: Mapping[str, pd.DataFrame] | No
     if len(q):
         out += ["<p class='meta'>Every measurement run of the subject, used or not; status and timing from the "
                 "run metadata (– where the run file does not record it).</p>",
-                html_table(q, _QUALITY_COLS, left=("condition", "file", "status", "status_reason", "timing_mode",
-                                                   "timing_reasons"))]
+                html_table(_quality_view(q), _QUALITY_COLS,
+                           left=("condition", "file", "status", "status_reason", "timing_mode",
+                                 "timing_reasons")),
+                delay_statement(q, fits)]
     else:
         out.append("<p>No runs.</p>")
     out.append("<h2 id='training'>Training curve</h2>")

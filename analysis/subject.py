@@ -306,6 +306,10 @@ def _skipped_quality(root: Path, skipped: Sequence[tuple[str, str]],
                              "status": r.get("status", ""), "status_reason": r.get("reason") or "file unreadable",
                              "missed_steps": r.get("missed_steps"), "doubled_steps": None,
                              "lateness_p99_ms": r.get("lateness_p99_ms"), "lateness_max_ms": None,
+                             "frames_per_s": None, "frame_interval_ms_p99": None,
+                             "frames_skipped": None, "input_age_ms_p50": None,
+                             "input_age_ms_p99": None, "display_delay_ms_p50": None,
+                             "display_delay_ms_p99": None,
                              "timing_mode": "", "timing_ok": None, "timing_reasons": ""})
     return rows
 

@@ -112,6 +112,7 @@ class Renderer:
             px, py = self.to_px(x - float(preview[0]))
             pg.draw.line(surface, COLOURS["target"], *self._tick(cx, cy, 2 * r), 2)
             pg.draw.circle(surface, COLOURS["marker"], (int(px), int(py)), r)
+            self._edge_marker(surface, x - float(preview[0]), COLOURS["marker"])
             return
         n = len(preview)
         if n > 1:
@@ -126,6 +127,35 @@ class Renderer:
         pg.draw.circle(surface, COLOURS["target"], (int(tx), int(ty)), r + 2, 2)
         px, py = self.to_px(x)
         pg.draw.circle(surface, COLOURS["marker"], (int(px), int(py)), r)
+        self._edge_marker(surface, float(preview[0]), COLOURS["target"], hollow=True)
+        self._edge_marker(surface, x, COLOURS["marker"])
+
+    def visible_range(self) -> tuple[float, float]:
+        """The signal values (inch) whose markers are inside the surface at "now"."""
+        w, h = self.size
+        cx, cy = self.now_px
+        if self.orientation == "up":
+            return -cx / self.px_per_inch, (w - 1 - cx) / self.px_per_inch
+        return -(h - 1 - cy) / self.px_per_inch, cy / self.px_per_inch
+
+    def _edge_marker(self, surface, value: float, colour, hollow: bool = False) -> None:
+        """A triangle at the surface's edge, pointing out, where a marker at ``value``
+        (inch) is out of view: the subject sees which way the cursor (filled) or the
+        target (hollow) left the screen."""
+        lo, hi = self.visible_range()
+        if lo <= value <= hi:
+            return
+        size = 3 * self.marker_r
+        w, h = self.size
+        cx, cy = self.now_px
+        out = 1 if value > hi else -1
+        if self.orientation == "up":
+            tip = (w - 1 if out > 0 else 0, cy)
+            base = ((tip[0] - out * size, cy - size), (tip[0] - out * size, cy + size))
+        else:  # the signal axis points up: +value is towards the top
+            tip = (cx, 0 if out > 0 else h - 1)
+            base = ((cx - size, tip[1] + out * size), (cx + size, tip[1] + out * size))
+        self._pg.draw.polygon(surface, colour, [tip, *base], 2 if hollow else 0)
 
     def _tick(self, cx: int, cy: int, half: int):
         if self.orientation == "up":
@@ -209,7 +239,9 @@ class Display:
                 "refresh_hz": self.refresh_hz, "px_per_inch": self.px_per_inch,
                 "orientation": self.config.orientation, "fullscreen": self.config.fullscreen,
                 "time_scale_in_per_s": self.config.time_scale_in_per_s,
-                "driver": self.driver, "rendered": True}
+                "driver": self.driver, "rendered": True,
+                # markers out of view: a triangle at the window edge (docs/experiment.md)
+                "edge_markers": True, "visible_range_in": list(self.renderer.visible_range())}
 
     def close(self) -> None:
         self._pg.display.quit()

@@ -285,6 +285,14 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
         status = "timing"
         reason = "control-loop timing outside the protocol's limits: " + "; ".join(
             verdict["reasons"])
+    disp = meta.get("display") or {}
+    if disp.get("visible_range_in"):  # steps whose marker was out of view (edge marker shown)
+        lo, hi = disp["visible_range_in"]
+        comp = meta.get("display_mode") == "compensatory"
+        cur = out["x"] - out["f_t"] if comp else out["x"]
+        disp["out_of_view_steps"] = {
+            "cursor": int(np.count_nonzero((cur < lo) | (cur > hi))),
+            "target": None if comp else int(np.count_nonzero((out["f_t"] < lo) | (out["f_t"] > hi)))}
     var_e = var_u = rms = None
     sl = rf.measurement_slice({"fs": fs, "run_in": spec.timing.run_in, "measurement": spec.timing.measurement})
     e_m, u_m = out["e"][sl], out["u"][sl]

@@ -116,3 +116,45 @@ def test_batch_shows_steps_inside_a_subject_and_counts_honestly(sim_subject, tmp
     assert [r["status"] for r in s2.records] == ["unchanged"]
     assert "0 analysed, 1 unchanged (earlier results kept)" in s2.text()
     assert "all subjects analysed" not in s2.text()
+
+
+def _meta(mode, **timing):
+    return {"condition": {"name": "DI"}, "phase": "measurement", "status": "complete",
+            "duration": 2.0, "display": {"refresh_hz": 60.0},
+            "timing": {"mode": mode, "missed_steps": 0, "doubled_steps": 0,
+                       "lateness_p99_ms": 0.1, "lateness_max_ms": 0.3, **timing},
+            "timing_verdict": {"ok": True, "reasons": [], "limits": {}},
+            # frames at 0, 1/60, 3/60 s: one refresh period without a new frame
+            "frames": {"t": [0.0, 1 / 60, 3 / 60], "k": [0, 1, 4], "ms": [2.0, 2.0, 2.0]}}
+
+
+def test_run_quality_has_frame_statistics_a_verdict_and_na_in_fast_mode():
+    from analysis.grouping import run_quality
+    from analysis.report import _quality_view
+
+    rt = run_quality(_meta("realtime", frames=3, frames_per_s=1.5, frame_interval_ms_p99=33.0,
+                           display_delay_ms_p50=12.5, display_delay_ms_p99=20.0), "a.parquet")
+    assert rt["timing_reasons"] == "ok" and rt["timing_ok"] is True
+    assert rt["frames_per_s"] == 1.5 and rt["display_delay_ms_p50"] == 12.5
+    assert rt["frames_skipped"] == 1  # recomputed from the frame times (not in this meta)
+    fast = run_quality(_meta("fast"), "b.parquet")
+    assert fast["timing_reasons"] == "n/a" and fast["timing_ok"] is None
+    assert fast["frames_per_s"] is None and fast["frames_skipped"] is None
+    view = _quality_view(pd.DataFrame([rt, fast]))
+    assert view.loc[1, "timing_ok"] == "n/a" and view.loc[1, "frames_per_s"] == "n/a"
+    assert view.loc[0, "timing_ok"] is True and view.loc[0, "frames_per_s"] == 1.5
+
+
+def test_the_report_states_the_share_of_tau_v_the_setup_accounts_for():
+    from analysis.report import delay_statement
+
+    q = pd.DataFrame([{"timing_mode": "realtime", "used": True, "display_delay_ms_p50": d,
+                       "input_age_ms_p50": a} for d, a in ((20.0, 5.0), (30.0, 7.0), (25.0, 6.0))]
+                     + [{"timing_mode": "fast", "used": True, "display_delay_ms_p50": None,
+                         "input_age_ms_p50": None}])
+    fits = pd.DataFrame({"status": ["ok", "ok", "failed"], "p_tau_v": [0.30, 0.32, 9.0]})
+    text = delay_statement(q, fits)
+    # 25 ms + 6 ms = 31 ms of the median τ_v 0.31 s: 10 %
+    assert "31.0 ms" in text and "10 % of the identified τ<sub>v</sub>" in text
+    assert "photodiode" in text
+    assert "n/a" in delay_statement(q[q["timing_mode"] == "fast"], fits)

@@ -155,3 +155,6 @@ def test_timing_failures_show_a_neutral_screen_and_are_capped(tmp_path, smoke_sp
     assert t["frames"] > 0 and t["frames_per_s"] > 0 and t["frame_interval_ms_p99"] > 0
     assert t["frames_skipped"] >= 0 and t["display_delay_ms_p50"] > 0
     assert t["display_delay_ms_p99"] >= t["display_delay_ms_p50"]
+    assert t["input_events"] >= 0  # the keys posted reached the control loop as events
+    assert meta["display"]["edge_markers"] is True
+    assert set(meta["display"]["out_of_view_steps"]) == {"cursor", "target"}
