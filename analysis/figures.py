@@ -354,12 +354,12 @@ def open_loop_figure(c: "ConditionResult"):
     ω_c, with their values (:class:`hoid.metrics.Crossover` of the analysis)."""
     d = c.dfs
     loops = [("H_ol_t", r"target open loop $H_{ol,t}=X/E$", c.margins_t, _MEAS["t"])]
-    if "H_ol_d" in d.values:
+    if "H_ol_d" in d.responses:
         loops.append(("H_ol_d", r"disturbance open loop $H_{ol,d}$", c.margins_d, _MEAS["d"]))
     fig, axes = plt.subplots(2, len(loops), figsize=(PAGE_WIDTH_IN, 5.2), sharex="col", squeeze=False)
     for j, (key, title, m, (mk, col)) in enumerate(loops):
         am, ap = axes[0, j], axes[1, j]
-        H, om = np.asarray(d.values[key]), np.asarray(d.omega[key])
+        H, om = np.asarray(d.responses[key].H), np.asarray(d.responses[key].omega)
         ph = _data_phase(om, H)
         am.loglog(om, np.abs(H), mk + "-", ms=5, color=col, lw=1.0, label="measured DF")
         ap.semilogx(om, ph, mk + "-", ms=5, color=col, lw=1.0)

@@ -58,7 +58,7 @@ def test_open_loop_bode_marks_crossover_and_phase_margin(sim_subject, tmp_path):
     for c in res.conditions:
         fig = open_loop_figure(c)
         axes = fig.axes
-        n_loops = 2 if "H_ol_d" in c.dfs.values else 1
+        n_loops = 2 if "H_ol_d" in c.dfs.responses else 1
         assert len(axes) == 2 * n_loops
         for m, am in zip([c.margins_t, c.margins_d][:n_loops], axes[:n_loops]):
             assert m.found

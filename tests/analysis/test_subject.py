@@ -95,9 +95,9 @@ def test_outputs_and_report(result, tmp_path):
     assert (folder / "freqdata_SI-ftfd.parquet").is_file()
     html = (folder / "report.html").read_text()
     imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
-    # variance, crossover; per condition traces, one Bode per fitted method, spectra:
-    # SI-ftfd has U2_td and CLDF_t, DI-ft (no disturbance) only CLDF_t
-    assert len(imgs) == 2 + (1 + 2 + 1) + (1 + 1 + 1)
+    # variance, crossover; per condition traces, one Bode per fitted method, the open
+    # loops, spectra: SI-ftfd has U2_td and CLDF_t, DI-ft (no disturbance) only CLDF_t
+    assert len(imgs) == 2 + (1 + 2 + 1 + 1) + (1 + 1 + 1 + 1)
     assert all(base64.b64decode(i)[:8] == b"\x89PNG\r\n\x1a\n" for i in imgs)
     assert "http://" not in html and "https://" not in html  # self-contained
     assert "U2_td" in html and "SI-ftfd" in html
