@@ -7,7 +7,7 @@ import pytest
 from hoid.errors import ParameterError
 
 from experiment.calibrate import measure
-from experiment.config import KeyboardConfig, MouseConfig, load_config
+from experiment.config import ConfigError, KeyboardConfig, MouseConfig, load_config
 from experiment.inputs import Calibration, KeyboardInput, MouseInput, prepare_sdl_environment
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
@@ -78,8 +78,8 @@ def test_local_config_file(tmp_path):
     assert cfg.display.px_per_inch == 80.0 and cfg.display.orientation == "right"
     assert (cfg.joystick.axis, cfg.joystick.sign, cfg.joystick.gain) == (1, -1, 2.5)
     p.write_text("[joystick]\nsign = 2\n")
-    with pytest.raises(ParameterError, match=r"\[joystick\] sign=2"):
+    with pytest.raises(ConfigError, match=r"\[joystick\] sign=2"):
         load_config(p)
     p.write_text("[display]\nwidht_px = 3\n")
-    with pytest.raises(ParameterError, match="unknown key 'widht_px'"):
+    with pytest.raises(ConfigError, match="unknown key 'widht_px'"):
         load_config(p)
