@@ -57,4 +57,5 @@ def test_timing_run_is_reported_not_counted_and_repeated(tmp_path, smoke_spec):
     assert (r2["status"], r2["phase"]) == ("complete", "familiarisation")  # repeated
     assert r1["realisation"] == r2["realisation"]
     assert any("TIMING" in s and "repeated" in s for s in lines)
-    assert seen.count("score") == 2
+    # a neutral "next run" screen after the timing run, the score after the other
+    assert seen.count("next-run") == 1 and seen.count("score") == 1
