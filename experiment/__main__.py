@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
                 description="Preview tracking experiments: sessions, devices, calibration, "
                             "replay.", epilog=EXAMPLES + "\n" + EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action="version", version=f"manctl experiment {__version__}")
+    p.add_argument("--version", action="version", version=f"manctl {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
 
     s = _sub(sub, "session", "run (or resume) a subject's session",
@@ -93,7 +93,12 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--lsl", action="store_true",
                    help="publish LSL markers and the control signal (needs manctl[lsl]; "
                    "also [lsl] enabled = true in the lab config)")
-    s.add_argument("--quiet", action="store_true", help="no per-run lines")
+    s.add_argument("--quiet", action="store_true",
+                   help="no per-run lines and no live status line (the session log beside "
+                        "the manifest still gets every line)")
+    s.add_argument("--skip-preflight", action="store_true",
+                   help="no pre-flight timing check before the first run (demos; it never "
+                        "runs with --fast or --headless: no real-time loop or nobody to ask)")
 
     pl = _sub(sub, "plan", "print the planned session of a subject (order, runs, rule, time)",
              "python -m experiment plan --protocol bentinck2020 --subject S03")
@@ -132,7 +137,8 @@ def _parser() -> argparse.ArgumentParser:
               "python -m experiment recover data/S01")
     rc.add_argument("dir", help="data directory or subject folder")
 
-    b = _sub(sub, "bench", "timing benchmarks (128 s real-time run, fast session)",
+    b = _sub(sub, "bench", "timing benchmarks (128 s real-time run, fast session); ends with "
+                           "READY or NOT READY: <reason> (exit status 8)",
              "python -m experiment bench --priority fifo --skip-session")
     from experiment.bench import add_arguments as bench_arguments
 
@@ -195,7 +201,8 @@ def _session(a) -> int:
                               headless=a.headless, fast=a.fast, resume=a.resume, config=cfg,
                               seed=a.seed, reconnect_timeout=a.reconnect_timeout,
                               order_row=a.order_row, calibration_file=a.calibration, lsl=a.lsl,
-                              log=(lambda s: None) if a.quiet else (lambda s: print(s, flush=True)))
+                              log=(lambda s: None) if a.quiet else (lambda s: print(s, flush=True)),
+                              preflight=not a.skip_preflight, live=not a.quiet)
     except ParameterError as exc:
         raise _Usage(str(exc)) from None
     return Session(spec, opts).run()
@@ -229,7 +236,9 @@ def _calibrate(a) -> int:
     with stop_on_sigterm(screens):
         prepare_sdl_environment()
         dev = JoystickInput(cfg.joystick)
-        dev.require()
+        # calibrate measures a joystick only (it has no --input); sessions run without one
+        dev.require(" (a session without a joystick needs no calibration: "
+                    "`experiment session --input keyboard|mouse|virtual`)")
         disp = Display(cfg.display)
         screens.attach(disp)
         screens.device = dev

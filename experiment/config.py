@@ -49,11 +49,14 @@ it describes the actual screen.
     spin_s = 0.0005           # last part of each control-step wait spent spinning
     priority = "fifo"         # SCHED_FIFO real-time priority for the control thread
                               # during runs (needs rtprio rights; refused -> "normal", recorded)
+    max_repeats = 3           # runs of one condition repeated for timing before the
+                              # researcher decides (repeat again or quit)
 
 Types are checked strictly: booleans must be TOML booleans (``true``/``false``, not
 ``"no"`` or ``0``), integers must be TOML integers (``1920``, not ``1920.7`` or
 ``"1920"``), numbers may be integers or floats.  A wrong key or value is refused with
-one line naming the file, the key, the value and what is allowed.
+one line naming the file, the key, the value and what is allowed (:class:`ConfigError`,
+exit status 3: an invalid input file).
 """
 
 from __future__ import annotations
@@ -65,10 +68,10 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
-from hoid.errors import ParameterError
+from hoid.errors import DataError, ParameterError
 
 __all__ = ["DisplayConfig", "JoystickConfig", "KeyboardConfig", "MouseConfig", "ConsoleConfig",
-           "LslConfig", "LocalConfig", "load_config", "CONSOLES"]
+           "LslConfig", "LocalConfig", "load_config", "ConfigError", "CONSOLES"]
 
 #: where the researcher's screens (decisions, menus) are shown
 CONSOLES = ("screen", "terminal")
@@ -79,7 +82,7 @@ _KINDS = {"index": "int", "width_px": "int", "height_px": "int", "fullscreen": "
           "refresh_hz": "number", "axis": "int", "sign": "int", "gain": "number",
           "dead_zone": "number", "name": "str", "tau": "number", "researcher": "str",
           "spin_s": "number", "priority": "str", "enabled": "bool", "prefix": "str",
-          "record": "list", "wait_s": "number"}
+          "record": "list", "wait_s": "number", "max_repeats": "int"}
 _ALLOWED = {"int": "an integer (e.g. 1920; not 1920.7 or \"1920\")",
             "bool": "true or false (a TOML boolean; not \"no\", \"yes\", 0 or 1)",
             "number": "a finite number (e.g. 20.9)", "str": "a string",
@@ -209,12 +212,18 @@ class LocalConfig:
     lsl: LslConfig = field(default_factory=LslConfig)
     spin_s: float = 0.0005
     priority: str = "fifo"  # measured: 0 missed steps vs 12 at "normal" (docs/benchmarks.md)
+    max_repeats: int = 3  # timing repeats per condition before the researcher decides
     source: str | None = None
 
     @property
     def physical(self) -> bool:
         """Whether a lab config file gave the display geometry (else scaling is assumed)."""
         return self.source is not None
+
+
+class ConfigError(DataError):
+    """The lab config file, one of its keys or values is invalid (an input file: exit
+    status 3, :data:`hoid.exitcodes.ExitCode.DATA`)."""
 
 
 _TABLES = ("display", "joystick", "keyboard", "mouse", "console", "lsl", "timing")
@@ -249,9 +258,17 @@ def load_config(path: str | os.PathLike | None = None,
 
     Raises
     ------
-    ParameterError
+    ConfigError
         One line naming the file, the key, the value and what is allowed.
     """
+    try:
+        return _load_config(path, protocol_display)
+    except ParameterError as exc:  # the values' own checks: here they are a file's
+        raise ConfigError(str(exc)) from None
+
+
+def _load_config(path: str | os.PathLike | None,
+                 protocol_display: Mapping[str, Any] | None) -> LocalConfig:
     data: dict[str, Any] = {}
     source = None
     if path is None:
@@ -293,9 +310,14 @@ def load_config(path: str | os.PathLike | None = None,
     where = f"{file} [timing]"
     if not isinstance(timing, Mapping):
         raise ParameterError(f"{where} = {timing!r} is invalid; allowed: a table")
-    bad = [k for k in timing if k not in ("spin_s", "priority")]
+    bad = [k for k in timing if k not in ("spin_s", "priority", "max_repeats")]
     if bad:
-        raise ParameterError(f"{where}: unknown key {bad[0]!r}; allowed: spin_s, priority")
+        raise ParameterError(f"{where}: unknown key {bad[0]!r}; allowed: spin_s, priority, "
+                             "max_repeats")
+    reps = _typed(where, "max_repeats", timing["max_repeats"]) if "max_repeats" in timing \
+        else cfg.max_repeats
+    if reps < 1:
+        raise ParameterError(f"{where}: max_repeats={reps!r} is invalid; allowed: an integer >= 1")
     spin = _typed(where, "spin_s", timing["spin_s"]) if "spin_s" in timing else cfg.spin_s
     if not 0 <= spin < 0.01:
         raise ParameterError(f"{where}: spin_s={spin!r} is invalid; allowed: 0 <= spin_s < 0.01 "
@@ -303,4 +325,4 @@ def load_config(path: str | os.PathLike | None = None,
     prio = _typed(where, "priority", timing["priority"]) if "priority" in timing else cfg.priority
     if prio not in ("normal", "fifo"):
         raise ParameterError(f"{where}: priority={prio!r} is invalid; allowed: 'normal', 'fifo'")
-    return replace(cfg, spin_s=spin, priority=prio)
+    return replace(cfg, spin_s=spin, priority=prio, max_repeats=reps)

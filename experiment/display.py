@@ -25,7 +25,11 @@ from hoid.errors import ParameterError
 
 from experiment.config import DisplayConfig
 
-__all__ = ["Renderer", "Display", "COLOURS"]
+__all__ = ["Renderer", "Display", "COLOURS", "WINDOW_NAME"]
+
+#: the window's title and WM class (X11 ``WM_CLASS`` res_name and res_class), so lab
+#: scripts and window managers find and place it: ``xdotool search --class manctl``
+WINDOW_NAME = "manctl"
 
 COLOURS = {
     "background": (12, 12, 16),
@@ -108,6 +112,7 @@ class Renderer:
             px, py = self.to_px(x - float(preview[0]))
             pg.draw.line(surface, COLOURS["target"], *self._tick(cx, cy, 2 * r), 2)
             pg.draw.circle(surface, COLOURS["marker"], (int(px), int(py)), r)
+            self._edge_marker(surface, x - float(preview[0]), COLOURS["marker"])
             return
         n = len(preview)
         if n > 1:
@@ -122,6 +127,35 @@ class Renderer:
         pg.draw.circle(surface, COLOURS["target"], (int(tx), int(ty)), r + 2, 2)
         px, py = self.to_px(x)
         pg.draw.circle(surface, COLOURS["marker"], (int(px), int(py)), r)
+        self._edge_marker(surface, float(preview[0]), COLOURS["target"], hollow=True)
+        self._edge_marker(surface, x, COLOURS["marker"])
+
+    def visible_range(self) -> tuple[float, float]:
+        """The signal values (inch) whose markers are inside the surface at "now"."""
+        w, h = self.size
+        cx, cy = self.now_px
+        if self.orientation == "up":
+            return -cx / self.px_per_inch, (w - 1 - cx) / self.px_per_inch
+        return -(h - 1 - cy) / self.px_per_inch, cy / self.px_per_inch
+
+    def _edge_marker(self, surface, value: float, colour, hollow: bool = False) -> None:
+        """A triangle at the surface's edge, pointing out, where a marker at ``value``
+        (inch) is out of view: the subject sees which way the cursor (filled) or the
+        target (hollow) left the screen."""
+        lo, hi = self.visible_range()
+        if lo <= value <= hi:
+            return
+        size = 3 * self.marker_r
+        w, h = self.size
+        cx, cy = self.now_px
+        out = 1 if value > hi else -1
+        if self.orientation == "up":
+            tip = (w - 1 if out > 0 else 0, cy)
+            base = ((tip[0] - out * size, cy - size), (tip[0] - out * size, cy + size))
+        else:  # the signal axis points up: +value is towards the top
+            tip = (cx, 0 if out > 0 else h - 1)
+            base = ((cx - size, tip[1] + out * size), (cx + size, tip[1] + out * size))
+        self._pg.draw.polygon(surface, colour, [tip, *base], 2 if hollow else 0)
 
     def _tick(self, cx: int, cy: int, half: int):
         if self.orientation == "up":
@@ -159,6 +193,7 @@ class Display:
 
         self._pg = pygame
         self.config = config
+        _set_window_class()
         pygame.display.init()
         flags = 0
         size = (config.width_px, config.height_px)
@@ -172,8 +207,9 @@ class Display:
             desk = pygame.display.get_desktop_sizes()[index]
             if desk[0] > 0 and desk[1] > 0:
                 size = desk
+        pygame.display.set_caption(WINDOW_NAME)
         self.surface = pygame.display.set_mode(size, flags, display=index)
-        pygame.display.set_caption("manctl preview tracking")
+        pygame.display.set_caption(WINDOW_NAME)
         self.size = self.surface.get_size()
         # the physical width covers the surface actually opened
         self.px_per_inch = self.size[0] / config.screen_width_in
@@ -185,6 +221,8 @@ class Display:
                 rate = 0.0
         self.refresh_hz = rate or 60.0
         self.driver = pygame.display.get_driver()
+        if self.driver == "x11":
+            _x11_plain_title(pygame, WINDOW_NAME)
         self.renderer = Renderer(self.size, self.px_per_inch, config.orientation,
                                  config.time_scale_in_per_s)
 
@@ -201,7 +239,50 @@ class Display:
                 "refresh_hz": self.refresh_hz, "px_per_inch": self.px_per_inch,
                 "orientation": self.config.orientation, "fullscreen": self.config.fullscreen,
                 "time_scale_in_per_s": self.config.time_scale_in_per_s,
-                "driver": self.driver, "rendered": True}
+                "driver": self.driver, "rendered": True,
+                # markers out of view: a triangle at the window edge (docs/experiment.md)
+                "edge_markers": True, "visible_range_in": list(self.renderer.visible_range())}
 
     def close(self) -> None:
         self._pg.display.quit()
+
+
+def _set_window_class() -> None:
+    """``SDL_VIDEO_X11_WMCLASS=manctl`` before SDL opens the display.
+
+    pygame sets it at import to the script's name (``__main__.py``, ``-c``) unless it was
+    set before; a value the lab set before starting Python is kept.
+    """
+    import os
+    import sys
+
+    key = "SDL_VIDEO_X11_WMCLASS"
+    if os.environ.get(key) in (None, os.path.basename(sys.argv[0]) if sys.argv else None):
+        os.environ[key] = WINDOW_NAME
+
+
+def _x11_plain_title(pygame, title: str) -> None:
+    """Also store the title as a plain ``WM_NAME`` (X11 only, best effort).
+
+    SDL writes the title as ``UTF8_STRING`` only, which older lab tools cannot read
+    (``xdotool search --name`` of xdotool 3.2016 finds nothing); ``XStoreName`` on SDL's
+    own connection adds the Latin-1 form.
+    """
+    import ctypes
+
+    try:
+        info = pygame.display.get_wm_info()
+        win, cap = info.get("window"), info.get("display")
+        if not win or cap is None:
+            return
+        get = ctypes.pythonapi.PyCapsule_GetPointer
+        get.restype = ctypes.c_void_p
+        get.argtypes = [ctypes.py_object, ctypes.c_char_p]
+        dpy = get(cap, b"display")
+        x11 = ctypes.CDLL("libX11.so.6")
+        x11.XStoreName.argtypes = [ctypes.c_void_p, ctypes.c_ulong, ctypes.c_char_p]
+        x11.XFlush.argtypes = [ctypes.c_void_p]
+        x11.XStoreName(dpy, win, title.encode("latin-1"))
+        x11.XFlush(dpy)
+    except (OSError, ValueError, AttributeError, pygame.error):
+        pass  # the UTF-8 title stays; nothing a run depends on

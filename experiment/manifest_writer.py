@@ -50,6 +50,14 @@ class Manifest:
     ``joystick lost`` and ``joystick reconnected`` between runs).  With LSL recording
     (``[lsl] record``) a run record lists its sidecar files in ``lsl_sidecars`` (and
     ``lsl_sidecars_error`` when they could not be written).
+
+    **Session events are emitted here, in one place.** :meth:`event` records an event
+    (``stopped``, ``complete``, ``condition done`` -- the switch from training to
+    measurement --, ``continue training``, ``break``, ``preflight``, ``timing repeats``)
+    and :meth:`add_run` / :meth:`finish_run` a run's start and end; each is handed to
+    every callable registered with :meth:`listen` (the researcher's live console and
+    session log, event markers for other recordings) as one dict with ``utc`` and
+    ``what`` (``run started`` / ``run ended`` for runs, with the run's record).
     """
 
     def __init__(self, path: Path, data: dict[str, Any]):
@@ -63,6 +71,18 @@ class Manifest:
     def _tell(self, kind: str, rec: dict[str, Any]) -> None:
         if self.listener is not None:
             self.listener(kind, rec, self)
+
+        #: called with one dict (``utc``, ``what``, ...) for every session event after it
+        #: is recorded: the researcher's live console and session log
+        self._listeners: list[Callable[[dict[str, Any]], None]] = []
+
+    def listen(self, listener: Callable[[dict[str, Any]], None]) -> None:
+        """Hand every later session event to ``listener`` (see the class docstring)."""
+        self._listeners.append(listener)
+
+    def _emit(self, record: dict[str, Any]) -> None:
+        for listener in self._listeners:
+            listener(record)
 
     # ------------------------------------------------------------------ lifecycle
     @classmethod
@@ -105,15 +125,21 @@ class Manifest:
                                                  allow_nan=True).encode())
 
     def event(self, what: str, **kw: Any) -> None:
+        """Record a session event (saved with the next :meth:`save`) and emit it."""
         rec = {"utc": utc_now(), "what": what, **kw}
         self._tell("event", rec)
         self.data["events"].append(rec)
+        self._emit(rec)
 
     def add_break(self, **fields: Any) -> None:
         """Record a break that was taken (``after_condition``, ``planned_s``, ``taken_s``,
-        ``ended``, ``utc``); the caller saves."""
+        ``ended``, ``utc``) and its ``break`` event; the caller saves."""
         self._tell("break", fields)
         self.data["breaks"].append(fields)
+        rec = {"utc": fields.get("utc") or utc_now(), "what": "break",
+               **{k: v for k, v in fields.items() if k != "utc"}}
+        self.data["events"].append(rec)
+        self._emit(rec)
 
     # ------------------------------------------------------------------ accessors
     @property
@@ -154,6 +180,7 @@ class Manifest:
         self._tell("run start", rec)
         self.runs.append(rec)
         self.save()
+        self._emit({"utc": utc_now(), "what": "run started", **rec})
         return rec
 
     def finish_run(self, run_index: int, **fields: Any) -> dict[str, Any]:
@@ -164,4 +191,5 @@ class Manifest:
             rec["ended_utc"] = utc_now()
         self._tell("run end", rec)
         self.save()
+        self._emit({"utc": utc_now(), "what": "run ended", **rec})
         return rec

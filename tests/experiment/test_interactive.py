@@ -17,6 +17,7 @@ from experiment.__main__ import main
 from experiment.calibrate import CalibrationRefused, measure
 from experiment.inputs import prepare_sdl_environment
 from experiment.session import Session, SessionOptions
+from tests.experiment.lax import lax
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
 
@@ -53,7 +54,7 @@ def _sweep_then_enter(vj, seconds=0.8):
 
 @pytest.mark.slow
 def test_attended_session_screens_and_calibration(tmp_path, smoke_spec, stick):
-    spec = replace(smoke_spec.with_timing(run_in=0.2, measurement=0.6), countdown_s=1.0)
+    spec = replace(lax(smoke_spec.with_timing(run_in=0.2, measurement=0.6)), countdown_s=1.0)
     stick.set_axis(0, 0.1)
     seen = []
 
@@ -65,7 +66,8 @@ def test_attended_session_screens_and_calibration(tmp_path, smoke_spec, stick):
             _key(pygame.K_RETURN)
 
     opts = SessionOptions(tmp_path, "S01", input_kind="joystick", headless=False,
-                          stop_after_runs=2, on_screen=on_screen, log=lambda s: None)
+                          stop_after_runs=2, on_screen=on_screen, log=lambda s: None,
+                          preflight=False)  # the pre-flight check: test_lab_session.py
     assert Session(spec, opts).run() == ExitCode.RESUMABLE
     m = json.loads((tmp_path / "S01" / "session.json").read_text())
     cal = m["calibration"]
@@ -104,7 +106,7 @@ def test_calibration_without_sweep_is_refused_not_replaced(tmp_path, smoke_spec,
             pygame.event.post(pygame.event.Event(pygame.QUIT))
 
     opts = SessionOptions(tmp_path, "S02", input_kind="joystick", on_screen=on_screen,
-                          log=lambda s: None)
+                          log=lambda s: None, preflight=False)
     assert Session(spec, opts).run() == ExitCode.RESUMABLE  # closed at the ready gate
     cal = json.loads((tmp_path / "S02" / "session.json").read_text())["calibration"]
     assert cal["method"] == "default (chosen after a refused sweep)"
