@@ -67,14 +67,13 @@ class Manifest:
         #: ``break``, ``run start``, ``run end``) before it is saved: the LSL markers
         #: (:class:`experiment.lsl.LslSession`) are the manifest's own events
         self.listener: Callable[[str, dict[str, Any], "Manifest"], None] | None = None
+        #: called with one dict (``utc``, ``what``, ...) for every session event after it
+        #: is recorded: the researcher's live console and session log
+        self._listeners: list[Callable[[dict[str, Any]], None]] = []
 
     def _tell(self, kind: str, rec: dict[str, Any]) -> None:
         if self.listener is not None:
             self.listener(kind, rec, self)
-
-        #: called with one dict (``utc``, ``what``, ...) for every session event after it
-        #: is recorded: the researcher's live console and session log
-        self._listeners: list[Callable[[dict[str, Any]], None]] = []
 
     def listen(self, listener: Callable[[dict[str, Any]], None]) -> None:
         """Hand every later session event to ``listener`` (see the class docstring)."""
