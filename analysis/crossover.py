@@ -18,7 +18,6 @@ output-equivalent one, ``|F_d·H_ce|``, not the inverse-plant-shaped input ampli
 
 from __future__ import annotations
 
-import tomllib
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
@@ -26,6 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from hoid.errors import DataError, ParameterError, check_option
+from hoid.tomlfile import read_toml
 
 __all__ = ["forcing_bandwidth", "forcing_spectrum", "mcruer_prediction", "mcruer_constants",
            "mcruer_file", "DROP_FACTOR"]
@@ -47,10 +47,7 @@ DROP_FACTOR = 3.0
 def mcruer_constants(path: str | None = None) -> dict[str, Any]:
     """The adjustment-rule constants file: ``constants[kind]``, ``verified``, ``source``."""
     p = Path(path) if path else mcruer_file()
-    try:
-        d = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise DataError(f"{p}: cannot read the McRuer constants ({exc})") from None
+    d, _ = read_toml(p, what="McRuer constants file")
     for kind, c in d.get("constants", {}).items():
         missing = [k for k in ("omega_c0", "tau_0", "delta_tau") if k not in c]
         if missing:

@@ -52,12 +52,12 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from hoid.errors import ParameterError
+from hoid.tomlfile import read_toml
 
 __all__ = ["DisplayConfig", "JoystickConfig", "KeyboardConfig", "MouseConfig", "ConsoleConfig",
            "LocalConfig", "load_config", "CONSOLES"]
@@ -229,10 +229,7 @@ def load_config(path: str | os.PathLike | None = None,
         p = Path(path)
         if not p.is_file():
             raise ParameterError(f"config file {p} does not exist")
-        try:
-            data = tomllib.loads(p.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"config file {p}: not valid TOML: {exc}") from None
+        data, _ = read_toml(p, what="config file", error=ParameterError)
         source = str(p)
     file = source or "config"
     unknown = [k for k in data if k not in _TABLES]

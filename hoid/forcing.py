@@ -42,7 +42,6 @@ concrete and reproducible:
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +61,7 @@ from hoid.signals.design import (
 )
 from hoid.signals.multisine import Multisine, crest_factors
 from hoid.signals.sets import ForcingSet, forcing_from_mapping
+from hoid.tomlfile import read_toml
 
 __all__ = [
     "Multisine",
@@ -105,9 +105,8 @@ def load_forcing(name_or_path: str | Path) -> ForcingSet:
         if path.suffix == ".json":
             d = json.loads(path.read_text())
         else:
-            with path.open("rb") as fh:
-                d = tomllib.load(fh)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+            d, _ = read_toml(path, what="forcing file")
+    except json.JSONDecodeError as exc:
         raise DataError(f"{path}: cannot parse: {exc}") from None
     return forcing_from_mapping(d, origin=str(path), name=path.stem)
 

@@ -31,7 +31,6 @@ omega_nms, zeta_nms, K_f, tau_f, T_lf, K_n, tau_n, T_ln.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -44,6 +43,7 @@ from hoid.errors import DataError, HoidError
 from hoid.models.parameters import PARAMETER_NAMES
 from hoid.models.plants import ControlledElement, from_spec
 from hoid.resources import reference_dir
+from hoid.tomlfile import read_toml
 
 __all__ = [
     "PARAMETER_NAMES",
@@ -214,11 +214,7 @@ def available_tables() -> tuple[str, ...]:
 
 @lru_cache(maxsize=None)
 def _load_path(path: Path) -> ReferenceTable:
-    try:
-        with path.open("rb") as fh:
-            d = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise DataError(f"{path}: cannot parse TOML: {exc}") from None
+    d, _ = read_toml(path, what="reference table")
     return _validate(path.stem, path, d)
 
 

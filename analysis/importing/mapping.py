@@ -7,7 +7,6 @@ data") and in :mod:`analysis.importing`.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -17,6 +16,7 @@ import numpy as np
 from analysis.importing.readers import FileFormat
 from hoid.errors import DataError
 from hoid.models.plants import OPERATOR_PLANT_KINDS
+from hoid.tomlfile import read_toml
 
 __all__ = ["ImportMapping", "ColumnSpec", "TimeSpec", "RunSpec", "read_mapping",
            "OPERATOR_MODELS", "SIGNALS"]
@@ -263,10 +263,7 @@ def read_mapping(path: str | Path) -> ImportMapping:
     from hoid.names import is_id
 
     path = Path(path)
-    try:
-        m = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise DataError(f"{path}: cannot read the mapping ({exc})") from None
+    m, _ = read_toml(path, what="import mapping")  # nesting and size limited, one line
     where = path
     unknown = set(m) - _TOP
     if unknown:

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import tomllib
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
@@ -16,6 +15,7 @@ from hoid.latin import is_carryover_balanced, is_latin, williams_square
 from hoid.models.plants import ControlledElement, from_spec
 from hoid.names import ID_RULE, is_id
 from hoid.resources import protocol_dirs
+from hoid.tomlfile import read_toml
 from hoid.protocol.model import (
     DEFAULT_T_LR,
     DISPLAYS,
@@ -56,11 +56,7 @@ def load_protocol(path_or_name: str | Path) -> Protocol:
             raise ProtocolError(f"protocol file {path} does not exist")
     else:
         path = protocol_path(s)
-    raw = path.read_bytes()
-    try:
-        d = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ProtocolError(f"{path}: cannot parse TOML: {exc}") from None
+    d, raw = read_toml(path, what="protocol file", error=ProtocolError)
     return _Loader(path, d, hashlib.sha256(raw).hexdigest()).protocol()
 
 

@@ -161,7 +161,7 @@ def test_missing_section_and_bad_toml(tmp_path):
     with pytest.raises(ProtocolError, match=re.escape(f"{f}: key 'order' = None") + ".*missing"):
         load_protocol(f)
     f.write_text("name = [\n")
-    with pytest.raises(ProtocolError, match="cannot parse TOML"):
+    with pytest.raises(ProtocolError, match="not valid TOML"):
         load_protocol(f)
     with pytest.raises(ProtocolError, match="unknown protocol 'nope'"):
         load_protocol("nope")
