@@ -10,6 +10,7 @@ round-off) for files written by other software.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,13 +18,18 @@ from typing import Any
 
 import numpy as np
 
-from hoid.errors import HoidError
+from hoid.atomic import atomic_file
+from hoid.errors import HoidError, OutputError, ParameterError, output_error
 from hoid.models.plants import ControlledElement
 
 from experiment import runfile as rf
 from experiment.plant import simulate_plant
+from experiment.runfile.checks import signal_check, target_from_meta
 
-__all__ = ["ReplayResult", "replay_run", "render_run"]
+__all__ = ["ReplayResult", "replay_run", "render_run", "MAX_EVERY_S"]
+
+#: largest time between rendered frames, s (a run is at most a few minutes)
+MAX_EVERY_S = 3600.0
 
 
 @dataclass(frozen=True)
@@ -54,23 +60,22 @@ class ReplayResult:
 def replay_run(path: str | os.PathLike, *, rtol: float = 1e-12) -> ReplayResult:
     """Re-simulate ``x = H_ce·(u + f_d)`` and ``e = f_t − x``; compare with the file.
 
-    ``f_t`` is also recomputed from the forcing metadata (sum of sines), with the looser
-    tolerance ``1e-9`` inch: the run computed it with the same formula but possibly a
-    different summation order.
+    ``f_t`` is also recomputed from the forcing metadata (sum of sines), to
+    :data:`~experiment.runfile.checks.FT_RTOL` of the summed amplitudes: the run computed
+    it with the same formula but possibly a different summation order.  A run without
+    samples, with a gap in ``k`` or with a NaN/inf sample is refused
+    (:func:`experiment.runfile.checks.signal_check`).
     """
     run = rf.read_run(path)
-    meta = run.meta
+    # k without gaps, finite samples, e = f_t - x, f_t = declared forcing (shared with analysis)
+    sig = signal_check(run.columns, run.meta, run.path, rtol=rtol)
     plant = _plant(run)
     x = simulate_plant(plant, run.fs, run["u"] + run["f_d"])
-    e = run["f_t"] - x
-    scale = max(1.0, float(np.max(np.abs(run["x"]), initial=0.0)))
-    tol = rtol * scale
     dx = float(np.max(np.abs(x - run["x"]), initial=0.0))
-    de = float(np.max(np.abs(e - run["e"]), initial=0.0))
-    ft = _target(run, run["t"])
-    dft = float(np.max(np.abs(ft - run["f_t"]), initial=0.0))
-    ok = dx <= tol and de <= tol and dft <= 1e-9 and len(run) == meta["n_samples"]
-    return ReplayResult(Path(path), len(run), dx, de, dft, tol, ok, run.checksum)
+    # e recomputed from the re-simulated x: a plant that does not reproduce x shows in both
+    de = max(sig.max_de, float(np.max(np.abs((run["f_t"] - x) - run["e"]), initial=0.0)))
+    ok = dx <= sig.tol_e and de <= sig.tol_e and sig.max_df_t <= sig.tol_f_t
+    return ReplayResult(Path(path), len(run), dx, de, sig.max_df_t, sig.tol_e, ok, run.checksum)
 
 
 def _plant(run: rf.Run) -> ControlledElement:
@@ -84,20 +89,6 @@ def _plant(run: rf.Run) -> ControlledElement:
     except (HoidError, ValueError, TypeError, KeyError) as exc:
         raise rf.RunFileError(f"{run.path}: run metadata plant = {spec!r} is invalid "
                               f"({exc}); allowed: kind, K, num, den") from None
-
-
-def _target(run: rf.Run, t: np.ndarray) -> np.ndarray:
-    """The target forcing function at ``t`` from the metadata (sum of sines), inch."""
-    tg = (run.meta.get("forcing") or {}).get("target")
-    try:
-        omega, phase, amp = (np.asarray(tg[k], dtype=float) for k in ("omega", "phase", "amplitude"))
-        if not omega.shape == phase.shape == amp.shape or omega.ndim != 1:
-            raise ValueError("omega, phase and amplitude differ in length")
-    except (TypeError, KeyError, ValueError) as exc:
-        raise rf.RunFileError(f"{run.path}: run metadata forcing.target is invalid ({exc}); "
-                              "allowed: an object with equal-length number lists omega "
-                              "(rad/s), phase (rad), amplitude (inch)") from None
-    return np.sin(np.multiply.outer(t, omega) + phase) @ amp
 
 
 def render_run(path: str | os.PathLike, out: str | os.PathLike, *, every_s: float = 1.0,
@@ -116,6 +107,12 @@ def render_run(path: str | os.PathLike, out: str | os.PathLike, *, every_s: floa
         Size of each frame, px; the scale follows the run's ``px_per_inch`` relative to
         its recorded window width.
     """
+    every_s, start_s = float(every_s), float(start_s)
+    if not (math.isfinite(every_s) and 1e-3 <= every_s <= MAX_EVERY_S):
+        raise ParameterError(f"--every {every_s:g} s is not allowed; allowed: "
+                             f"{1e-3:g} to {MAX_EVERY_S:g} s between frames")
+    if not (math.isfinite(start_s) and start_s >= 0):
+        raise ParameterError(f"start {start_s:g} s is not allowed; allowed: a time >= 0 s")
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     import pygame
 
@@ -137,7 +134,7 @@ def render_run(path: str | os.PathLike, out: str | os.PathLike, *, every_s: floa
     n_prev = int(round(float(meta.get("preview_time") or 0.0) * fs))
     # the preview beyond the last logged sample comes from the forcing metadata
     t_all = np.arange(len(run) + n_prev) / fs
-    ft = _target(run, t_all)
+    ft = target_from_meta(meta, t_all, run.path)[0]
     stop = len(run) / fs if stop_s is None else min(stop_s, len(run) / fs)
     ks = [int(round(t * fs)) for t in np.arange(start_s, stop, every_s)]
     ks = [k for k in ks if 0 <= k < len(run)]
@@ -158,16 +155,36 @@ def render_run(path: str | os.PathLike, out: str | os.PathLike, *, every_s: floa
         sheet = pygame.Surface((cols * size[0], max(1, rows) * size[1]))
         for i, (_, s) in enumerate(frames):
             sheet.blit(s, ((i % cols) * size[0], (i // cols) * size[1]))
-        out.parent.mkdir(parents=True, exist_ok=True)
-        pygame.image.save(sheet, str(out))
+        _save_png(sheet, out)
         written.append(out)
     else:
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise output_error(out, exc) from None
         for k, s in frames:
             p = out / f"frame_{k:06d}.png"
-            pygame.image.save(s, str(p))
+            _save_png(s, p)
             written.append(p)
     return written
+
+
+def _save_png(surface: Any, path: Path) -> None:
+    """Write a PNG crash-safely (a new file under a random name, then renamed)."""
+    import pygame
+
+    if path.suffix.lower() != ".png":
+        raise ParameterError(f"--render {path}: allowed: a .png file name (or a folder "
+                             "with --frames)")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(path) as fh:
+            pygame.image.save(surface, fh, path.name)
+    except OSError as exc:
+        raise output_error(path.parent, exc) from None
+    except pygame.error as exc:
+        raise OutputError(f"{path}: cannot write the image ({exc}); allowed: a .png path "
+                          "in a writable folder") from None
 
 
 def describe(res: ReplayResult) -> dict[str, Any]:

@@ -76,6 +76,8 @@ def temp_file(final: str | os.PathLike, *, mode: int = 0o666) -> tuple[int, Path
             return open_new(tmp, mode=mode), tmp
         except FileExistsError:
             continue
+        except OSError as exc:  # name the file being written, not its temporary name
+            raise OSError(exc.errno, exc.strerror, str(final)) from None
     raise OutputError(f"{final.parent}: cannot create a temporary file for {final.name} "
                       "(every random name taken); allowed: a folder nobody else writes in")
 

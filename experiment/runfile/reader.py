@@ -50,7 +50,11 @@ class Run:
 
     @property
     def fs(self) -> float:
-        return float(self.meta["fs"])
+        fs = self.meta.get("fs")
+        if fs is None:
+            raise RunFileError(f"{self.path}: run metadata fs is missing; allowed: the sample "
+                               "rate, a number > 0 (Hz)")
+        return float(fs)
 
     @property
     def phase(self) -> str:
