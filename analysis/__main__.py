@@ -82,11 +82,15 @@ def _parser() -> argparse.ArgumentParser:
     _add_analysis_options(s)
     b = sub.add_parser("batch", help="analyse every subject under ROOT on Dask", formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog=epilog("python -m analysis batch data --out results --workers 2",
-                                     "python -m analysis batch data --out results --scheduler tcp://127.0.0.1:8786"))
+                                     "python -m analysis batch data --out results --scheduler tls://lab1:8786 --security /etc/manctl/dask.toml"))
     b.add_argument("root", help="data folder with one sub-folder of run files per subject")
     b.add_argument("--out", required=True, help="output folder (OUT/<subject>/ per subject, OUT/cohort/)")
-    b.add_argument("--scheduler", help="address of an existing Dask scheduler "
-                                       "(default: $DASK_SCHEDULER_ADDRESS, else a LocalCluster)")
+    b.add_argument("--scheduler", help="address of an existing Dask scheduler: tls://HOST:PORT "
+                                       "with --security, or tcp://127.0.0.1:PORT (default: "
+                                       "$DASK_SCHEDULER_ADDRESS, else a LocalCluster)")
+    b.add_argument("--security", metavar="FILE",
+                   help="TOML file naming the lab's CA certificate and this machine's "
+                        "certificate and key (ca_file, cert, key) for a tls:// scheduler")
     b.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default: %(default)s)")
     b.add_argument("--threads", type=int, default=1, help="threads per worker (default: %(default)s)")
     b.add_argument("--no-processes", action="store_true", help="LocalCluster with threads, not processes")
@@ -243,7 +247,7 @@ def _cmd_batch(a) -> int:
         summary = run_batch(a.root, a.out, scheduler=a.scheduler, n_workers=a.workers,
                             threads_per_worker=a.threads, processes=not a.no_processes,
                             force=a.force, progress=not a.quiet, report=not a.no_report,
-                            dashboard=a.dashboard, **_options(a))
+                            dashboard=a.dashboard, security=a.security, **_options(a))
     except OSError as exc:  # disk full, read-only: name the output folder
         raise output_error(a.out, exc) from None
     print(summary.text())

@@ -156,12 +156,12 @@ class BatchSummary:
 
 
 def _client(scheduler: str | None, n_workers: int, threads: int, processes: bool,
-            dashboard: bool = False):
+            dashboard: bool = False, security: str | os.PathLike | None = None):
     from hoid.parallel import connect
 
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
-    if address:
-        return connect(address)[0], None, f"scheduler {address}"
+    if address or security is not None:
+        return connect(address, security=security)[0], None, f"scheduler {address}"
     client, cluster = connect(n_workers=n_workers, threads_per_worker=threads,
                               processes=processes, dashboard=dashboard)
     if dashboard:
@@ -202,7 +202,7 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
               n_workers: int = 2, threads_per_worker: int = 1, processes: bool = True,
               force: bool = False, progress: bool = True, report: bool = True,
               subjects: Sequence[str] | None = None, dashboard: bool = False,
-              **options: Any) -> BatchSummary:
+              security: str | os.PathLike | None = None, **options: Any) -> BatchSummary:
     """Analyse every subject under ``root`` into ``out`` on Dask.
 
     Parameters
@@ -226,6 +226,8 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         Only these subject folders.
     dashboard : bool
         Serve the Dask dashboard of the LocalCluster (loopback only) and print its URL.
+    security : path, optional
+        Security file for a ``tls://`` scheduler (:func:`hoid.parallel.load_security`).
     **options
         Passed to :func:`analysis.subject.analyse_subject` (methods, method_options,
         interpolation, normalise, omega_max_fit, include_incomplete).
@@ -233,6 +235,9 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
     from distributed import as_completed
     from tqdm import tqdm
 
+    from hoid.parallel import check_counts
+
+    check_counts(n_workers, threads_per_worker)  # before any work: a usage mistake
     t0 = time.perf_counter()
     # Workers receive paths, not data: they are made absolute here, and a worker on
     # another machine must see the same folders at the same paths (a shared file system).
@@ -270,7 +275,7 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         summary.wall_time = time.perf_counter() - t0
         return summary
     client, cluster, desc = _client(scheduler, n_workers, threads_per_worker, processes,
-                                    dashboard)
+                                    dashboard, security)
     try:
         futures = [client.submit(analyse_one, str(f), str(out), dict(options), force, report, pure=False,
                                  key=f"analyse-{f.name}-{time.time_ns()}") for f in todo]

@@ -30,11 +30,15 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from experiment.runfile import read_manifest, read_run
+from experiment.runfile import data_checksum, read_manifest, read_run
+from experiment.runfile.checks import check_signals
 from hoid.errors import DataError
 from hoid.frequency.data import FrequencyData
 from hoid.models.plants import ControlledElement
 from hoid.frequency.presence import check_forcing
+
+from analysis.checks import (refuse_duplicates, refuse_foreign, refuse_inconsistent,
+                             unverifiable)
 
 __all__ = [
     "IncompleteRunWarning",
@@ -79,6 +83,9 @@ class MeasurementRun:
     plant : ControlledElement
     preview_time : float
         s.
+    data_sha256 : str
+        Checksum of the run's data (stored from format version 2, else computed): two
+        files with the same one are the same run.
     """
 
     path: Path
@@ -94,6 +101,7 @@ class MeasurementRun:
     amp_d: np.ndarray
     plant: ControlledElement
     preview_time: float
+    data_sha256: str = ""
 
     @property
     def subject(self) -> str:
@@ -175,11 +183,8 @@ def load_run(path: str | os.PathLike) -> MeasurementRun:
     if "name" not in meta["condition"]:
         raise _fault(path, "run metadata condition lacks name")
     sig = {c: run[c] for c in _SIGNAL_COLUMNS}
-    for c in _SIGNAL_COLUMNS:
-        bad = ~np.isfinite(sig[c])
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise _fault(path, f"column {c!r} has {int(bad.sum())} NaN/inf samples (first at row {i})")
+    # k without gaps, finite samples, e = f_t - x, f_t = declared forcing (as replay checks)
+    check_signals(run.columns, meta, path)
     fs = float(meta["fs"])  # > 0, checked by the reader
     n = len(sig["t"])  # = n_samples, checked by the reader
     dev = np.abs(sig["t"] - np.arange(n) / fs)
@@ -204,8 +209,9 @@ def load_run(path: str | os.PathLike) -> MeasurementRun:
         plant = ControlledElement.from_dict(meta["plant"])
     except (ValueError, TypeError) as exc:
         raise _fault(path, f"metadata plant {meta['plant']!r} is invalid: {exc}") from None
+    digest = meta["data_sha256"] if run.checksum == "ok" else data_checksum(run.columns)
     return MeasurementRun(path, meta, sig, fs, run_in, T, k_t, k_d, ph_t, a_t, a_d, plant,
-                          float(meta["preview_time"]))
+                          float(meta["preview_time"]), digest)
 
 
 @dataclass
@@ -231,6 +237,8 @@ class SubjectRuns:
     metadata_subjects: set[str] = field(default_factory=set)
     #: condition order of the session (from the manifest; empty without one)
     session_order: list[str] = field(default_factory=list)
+    #: ``(file, why)`` for runs used that cannot be verified (format version 1)
+    unverifiable: list[tuple[str, str]] = field(default_factory=list)
 
 
 def _manifest_files(folder: Path) -> tuple[dict[str, list[Path]], list[str]] | None:
@@ -238,6 +246,10 @@ def _manifest_files(folder: Path) -> tuple[dict[str, list[Path]], list[str]] | N
     if not mpath.is_file():
         return None
     data = read_manifest(mpath)  # UTF-8 JSON object of the documented structure
+    if data.get("subject") != folder.name:
+        raise DataError(f"{mpath}: the session manifest is of subject {data.get('subject')!r}, "
+                        f"but it is in folder {folder.name!r}; allowed: a subject's session in "
+                        "the folder of its id (a copied or moved folder is not a new subject)")
     by_index = {r.get("run_index"): r for r in data.get("runs", [])}
     out: dict[str, list[Path]] = {}
     order = list(data.get("plan", {}).get("order", [])) or list(data.get("conditions", {}))
@@ -304,9 +316,27 @@ def select_runs(folder: str | os.PathLike, *, include_incomplete: bool = False,
             result.skipped.append((p.name, f"status {run.status}"))
             continue
         result.metadata_subjects.add(run.subject)
+        foreign = refuse_foreign(run, folder.name)
+        if foreign is not None:
+            if strict:
+                raise DataError(foreign)
+            result.errors.append((p.name, foreign))
+            continue
         result.runs.setdefault(run.condition if cond is None else cond, []).append(run)
-    for runs in result.runs.values():
-        runs.sort(key=lambda r: int(r.meta.get("run_index") or 0))
+    seen: dict[str, str] = {}
+    for name in list(result.runs):
+        runs = sorted(result.runs[name], key=lambda r: int(r.meta.get("run_index") or 0))
+        runs, dup = refuse_duplicates(runs, seen)
+        runs, bad = refuse_inconsistent(name, runs)
+        if (dup or bad) and strict:
+            raise DataError((dup + bad)[0][1])
+        result.errors += dup + bad
+        result.unverifiable += [(r.path.name, w) for r in runs
+                                if (w := unverifiable(r)) is not None]
+        if runs:
+            result.runs[name] = runs
+        else:
+            del result.runs[name]
     # protocol order (condition index in the metadata), so that subjects with different
     # (Latin-square) session orders report their conditions in the same order
     result.session_order = [c for c in result.order if c in result.runs]

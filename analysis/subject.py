@@ -366,6 +366,7 @@ def analyse_runs(runs: SubjectRuns, *, progress: Progress | None = None, **kwarg
     return SubjectResult(runs.subject, conds, runs.skipped, errors, methods,
                          time.perf_counter() - t0, {"source": runs.source, "root": str(runs.root),
                                                     "metadata_subjects": sorted(runs.metadata_subjects),
+                                                    "unverifiable": list(runs.unverifiable),
                                                     "session_order": runs.session_order,
                                                     "notes": notes,
                                                     "training": training_curve(manifest),

@@ -66,11 +66,16 @@ class SimCondition:
         return PreviewModel(self.plant.kind, "preview")
 
 
-def _forcing_meta(ms, name: str, realisation: int | None) -> dict[str, Any]:
+def _forcing_meta(ms, name: str, realisation: int | None, run_in: float = 0.0) -> dict[str, Any]:
     h = np.asarray(ms.harmonics)
+    omega = 2 * np.pi * h / ms.base_period
+    # the simulation starts the forcing's base period at the end of the run-in; the
+    # run file declares the phases at the run's t = 0 (docs/run-format.md), as the
+    # experiment records them, so that f_t is the declared sum of sines
+    phase = np.angle(np.exp(1j * (np.asarray(ms.phases, float) - omega * run_in)))
     return {"name": name, "harmonics": h.tolist(),
-            "omega": (2 * np.pi * h / ms.base_period).tolist(),
-            "amplitude": np.asarray(ms.amplitudes).tolist(), "phase": np.asarray(ms.phases).tolist(),
+            "omega": omega.tolist(),
+            "amplitude": np.asarray(ms.amplitudes).tolist(), "phase": phase.tolist(),
             "base_period": float(ms.base_period), "realisation": realisation, "source": ms.to_dict()}
 
 
@@ -142,8 +147,9 @@ def write_simulated_subject(folder: str | Path, subject: str, *,
                               "disturbance": cond.disturbance, "display": "preview"},
                 "plant": cond.plant.to_dict(), "preview_time": preview_time,
                 "display_mode": "preview",
-                "forcing": {"target": _forcing_meta(fset.target(r), fset.name, r),
-                            "disturbance": _forcing_meta(dist, fset.name, None) if dist else None},
+                "forcing": {"target": _forcing_meta(fset.target(r), fset.name, r, run_in),
+                            "disturbance": _forcing_meta(dist, fset.name, None, run_in)
+                            if dist else None},
                 "fs": fs, "run_in": run_in, "measurement": fset.base_period,
                 "duration": run_in + fset.base_period,
                 "input": {"kind": "virtual", "virtual": {"model": repr(cond.model), "parameters": theta,

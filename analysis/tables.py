@@ -109,6 +109,8 @@ def subject_tables(res: "SubjectResult") -> dict[str, pd.DataFrame]:
     issues += [{"subject": res.subject, "item": m.split("'")[1] if "'" in m else "", "kind": "not averaged",
                 "message": m} for m in res.meta.get("notes", [])]
     issues += [{"subject": res.subject, "item": a, "kind": "error", "message": b} for a, b in res.errors]
+    issues += [{"subject": res.subject, "item": a, "kind": "unverifiable", "message": b}
+               for a, b in res.meta.get("unverifiable", [])]
     cols = {"issues": ["subject", "item", "kind", "message"]}
     out = {}
     for name, rows in (("summary", summary), ("fits", fits), ("dfs", dfs), ("runs", runs),

@@ -5,7 +5,7 @@ Examples::
     python -m hoid study paper2 --quick --out /tmp/p2q
     python -m hoid study paper2 --workers 2 --out studies/paper2
     python -m hoid study paper1 --densities 1,2,3,4,5 --out studies/paper1
-    python -m hoid study umethods --scheduler tcp://10.0.0.5:8786 --out studies/umethods
+    python -m hoid study umethods --scheduler tls://10.0.0.5:8786 --security dask.toml --out studies/umethods
 
 Re-running the same command resumes (finished tasks are skipped).  ``--report-only``
 rebuilds tables and figures from the task files without computing.
@@ -44,7 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("study", choices=("paper2", "paper1", "umethods", "forcing"),
                     help="forcing: the key paper2 cells for every forcing set x disturbance scaling")
     ap.add_argument("--quick", action="store_true", help="small version for tests and CI")
-    ap.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address (default: a LocalCluster)")
+    ap.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address: tls://HOST:PORT "
+                    "with --security, or tcp://127.0.0.1:PORT (default: a LocalCluster)")
+    ap.add_argument("--security", metavar="FILE", help="TOML file naming the lab's CA certificate and "
+                    "this machine's certificate and key (ca_file, cert, key) for a tls:// scheduler")
     ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers, 1 thread each (default 2)")
     ap.add_argument("--dashboard", action="store_true",
                     help="serve the Dask dashboard on loopback and print its URL")
@@ -115,7 +118,7 @@ def _main(argv: list[str] | None) -> int:
     else:
         rep = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, processes=not args.no_processes,
                         progress=not args.quiet, warmup=not args.no_warmup,
-                        dashboard=args.dashboard)
+                        dashboard=args.dashboard, security=args.security)
         results = rep.results
         print(f"study {spec.name}: {rep.n_tasks} tasks, {rep.n_skipped} already done, {rep.n_run} run "
               f"({rep.n_simulations} simulated realisations), {rep.n_errors} errors, {rep.wall_time:.1f} s")
@@ -157,7 +160,7 @@ def _forcing_main(args, argv) -> int:
         if not args.report_only:
             rep = run_study(spec, sub, workers=args.workers, scheduler=args.scheduler,
                             processes=not args.no_processes, progress=not args.quiet,
-                            warmup=not args.no_warmup)
+                            warmup=not args.no_warmup, security=args.security)
             print(f"forcing {f}, {sc}: {rep.n_tasks} tasks, {rep.n_run} run, {rep.n_errors} errors, "
                   f"{rep.wall_time:.1f} s")
         results[(f, sc)] = load_results(sub)

@@ -117,12 +117,14 @@ class RunReport:
 
 
 def make_client(*, scheduler: str | None = None, workers: int = 2, processes: bool = True,
-                dashboard: bool = False):
-    """A Dask client: the scheduler at ``scheduler`` or a new LocalCluster of ``workers``
+                dashboard: bool = False, security: str | Path | None = None):
+    """A Dask client: the scheduler at ``scheduler`` (``tls://`` with the ``security``
+    file, :func:`hoid.parallel.load_security`) or a new LocalCluster of ``workers``
     single-threaded workers (with ``dashboard``, its URL on loopback is printed)."""
     from hoid.parallel import connect
 
-    client, _ = connect(scheduler, n_workers=workers, processes=processes, dashboard=dashboard)
+    client, _ = connect(scheduler, n_workers=workers, processes=processes, dashboard=dashboard,
+                        security=security)
     if dashboard:
         print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
     return client
@@ -140,7 +142,7 @@ def load_results(out: str | Path) -> pd.DataFrame:
 def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2, scheduler: str | None = None,
               processes: bool = True, progress: bool = True, max_tasks: int | None = None,
               on_result: Callable[[dict], None] | None = None, warmup: bool = True,
-              dashboard: bool = False) -> RunReport:
+              dashboard: bool = False, security: str | Path | None = None) -> RunReport:
     """Run (or resume) ``spec`` with output in ``out``.
 
     Parameters
@@ -156,6 +158,8 @@ def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2
         compilation is not part of the reported computation times.
     dashboard : bool
         Serve the Dask dashboard of the cluster this call starts (loopback only).
+    security : path, optional
+        Security file for a ``tls://`` scheduler.
     """
     from tqdm import tqdm
 
@@ -173,7 +177,7 @@ def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2
     own = client is None and todo
     if own:
         client = make_client(scheduler=scheduler, workers=workers, processes=processes,
-                             dashboard=dashboard)
+                             dashboard=dashboard, security=security)
     n_err = 0
     sims: dict[tuple, Any] = {}
     try:

@@ -10,6 +10,8 @@ import pytest
 
 from analysis.__main__ import main
 from analysis.batch import COHORT_DIR, discover_subjects, input_hash, run_batch
+from analysis.synth import write_simulated_subject
+from tests.analysis.conftest import SMALL_CONDITIONS
 
 OPTS = {"methods": ["CLDF_t"]}
 
@@ -19,7 +21,9 @@ def cohort(sim_subject, tmp_path):
     root = tmp_path / "root"
     root.mkdir()
     shutil.copytree(sim_subject, root / "S01")
-    shutil.copytree(sim_subject, root / "S02")
+    # a second subject of its own (a copy of S01 under another name is refused: the
+    # run files name their subject)
+    write_simulated_subject(root / "S02", "S02", conditions=SMALL_CONDITIONS, n_runs=3, seed=8)
     bad = sorted((root / "S02").glob("*SI-ftfd*.parquet"))[0]
     bad.write_bytes(b"garbage")                         # one bad file: S02 is partial
     (root / "S03").mkdir()

@@ -1,0 +1,131 @@
+"""What analysis checks across the runs of one subject before it averages them.
+
+A run file that is valid on its own can still be the wrong input: a copied subject
+folder, a run copied under a second name, one run of a condition recorded with another
+plant.  Before a subject's runs are averaged:
+
+* the subject id in each run file equals the folder name, and the session manifest's
+  subject (when there is a manifest) equals it too;
+* no run is used twice: two files with the same data (the data checksum, computed for
+  format version 1 files that do not store one) are one run;
+* every run of a condition has the same plant, preview time and sample rate (the value
+  most runs share is the condition's; without a majority every run is refused), and
+  runs of the same target realisation the same forcing (harmonics, amplitudes, phases
+  and the disturbance);
+* a format version 1 file (written before data checksums) is used but listed as
+  unverifiable.
+
+Each refusal is one line naming the file (``SubjectRuns.errors``).  The per-file checks
+(samples against their own metadata: ``e = f_t − x``, ``f_t`` = the declared forcing) are
+:func:`experiment.runfile.checks.check_signals`, made by :func:`analysis.loading.load_run`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+__all__ = ["refuse_foreign", "refuse_duplicates", "refuse_inconsistent",
+           "unverifiable"]
+
+UNVERIFIABLE = ("format version 1 (written before data checksums): its data cannot be "
+                "verified against changes")
+
+
+def unverifiable(run: Any) -> str | None:
+    """Why a run cannot be verified (format version 1), ``None`` when it can."""
+    return UNVERIFIABLE if int(run.meta.get("format_version") or 1) < 2 else None
+
+
+def refuse_foreign(run: Any, folder_subject: str) -> str | None:
+    """A message when the run's subject id is not the folder's."""
+    if run.subject != folder_subject:
+        return (f"{run.path}: the run is of subject {run.subject!r}, but it is in folder "
+                f"{folder_subject!r}; allowed: a subject's runs in the folder of its id "
+                "(a copied or moved folder is not a new subject)")
+    return None
+
+
+def refuse_duplicates(runs: Sequence[Any], seen: dict[str, str]) -> tuple[list[Any], list[tuple[str, str]]]:
+    """Runs whose data were not seen before (``seen``: checksum → file, updated) and one
+    error per repeated run (``MeasurementRun.data_sha256``)."""
+    keep, errors = [], []
+    for r in runs:
+        key = r.data_sha256
+        if key in seen:
+            errors.append((r.path.name, f"{r.path}: the same data as {seen[key]} (data checksum "
+                                        f"{key[:12]}…); a run is used once"))
+            continue
+        seen[key] = r.path.name
+        keep.append(r)
+    return keep, errors
+
+
+def _plant(r: Any) -> str:
+    return json.dumps(r.meta.get("plant"), sort_keys=True)
+
+
+def _forcing(r: Any) -> str:
+    f = r.meta.get("forcing") or {}
+    def part(x: Any) -> Any:
+        if not isinstance(x, dict):
+            return None
+        return {k: x.get(k) for k in ("harmonics", "amplitude", "phase")}
+    return json.dumps({"target": part(f.get("target")), "disturbance": part(f.get("disturbance"))},
+                      sort_keys=True)
+
+
+_SETTINGS: tuple[tuple[str, Callable[[Any], Any]], ...] = (
+    ("plant", _plant),
+    ("preview time", lambda r: float(r.preview_time)),
+    ("sample rate", lambda r: float(r.fs)),
+)
+
+
+def refuse_inconsistent(condition: str, runs: Sequence[Any]) -> tuple[list[Any], list[tuple[str, str]]]:
+    """The runs of a condition that agree on plant, preview time, sample rate, and (per
+    target realisation) forcing; one error per other run."""
+    keep = list(runs)
+    errors: list[tuple[str, str]] = []
+
+    def split(label: str, key: Callable[[Any], Any], group: Sequence[Any]) -> list[Any]:
+        values = [key(r) for r in group]
+        counts = Counter(values)
+        if len(counts) <= 1:
+            return list(group)
+        top, n_top = counts.most_common(1)[0]
+        majority = n_top * 2 > len(group)
+        out = []
+        for r, v in zip(group, values):
+            if majority and v == top:
+                out.append(r)
+                continue
+            why = (f"the other runs of the condition have {_short(top)}" if majority else
+                   "no value is shared by most runs of the condition")
+            errors.append((r.path.name, f"{r.path}: condition {condition!r} run with {label} "
+                                        f"{_short(v)}, but {why}; allowed: one {label} per "
+                                        "condition (runs are averaged)"))
+        return out
+
+    for label, key in _SETTINGS:
+        keep = split(label, key, keep)
+    by_real: dict[Any, list[Any]] = {}
+    for r in keep:
+        real = ((r.meta.get("forcing") or {}).get("target") or {}).get("realisation")
+        by_real.setdefault(json.dumps(real), []).append(r)
+    kept: list[Any] = []
+    for group in by_real.values():
+        kept += split("forcing (harmonics, amplitudes, phases) of its target realisation",
+                      _forcing, group)
+    order = {id(r): i for i, r in enumerate(runs)}
+    return sorted(kept, key=lambda r: order[id(r)]), errors
+
+
+def _short(v: Any) -> str:
+    text = v if isinstance(v, str) else repr(v)
+    if isinstance(v, float) and np.isfinite(v):
+        text = f"{v:g}"
+    return text if len(text) <= 80 else text[:77] + "..."
