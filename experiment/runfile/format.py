@@ -170,7 +170,7 @@ _NUMBERS = {"fs": "> 0", "run_in": ">= 0", "measurement": ">= 0", "duration": ">
             "preview_time": ">= 0"}
 _INTS = {"n_samples": 0, "run_index": 0, "condition_run_index": 0}
 _OBJECTS = ("protocol", "condition", "plant", "forcing", "input", "display", "software",
-            "timing", "extra")
+            "timing", "timing_verdict", "extra")
 _STRINGS = ("session", "status_reason", "display_mode", "started_utc", "ended_utc")
 
 
