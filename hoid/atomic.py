@@ -82,21 +82,23 @@ def temp_file(final: str | os.PathLike, *, mode: int = 0o666) -> tuple[int, Path
                       "(every random name taken); allowed: a folder nobody else writes in")
 
 
-def check_not_link(path: str | os.PathLike, what: str = "file") -> Path:
+def check_not_link(path: str | os.PathLike, what: str = "file", *,
+                   error: type[Exception] = DataError) -> Path:
     """Return ``path`` if it is not a symbolic link (it may not exist), else raise
-    :class:`~hoid.errors.DataError` naming it."""
+    ``error`` (:class:`~hoid.errors.DataError`) naming it."""
     path = Path(path)
     try:
         st = os.lstat(path)
     except FileNotFoundError:
         return path
     if stat.S_ISLNK(st.st_mode):
-        raise DataError(f"{path}: the {what} is a symbolic link; files of a data folder "
+        raise error(f"{path}: the {what} is a symbolic link; files of a data folder "
                         "are never read or replaced through a link; allowed: a regular file")
     return path
 
 
-def open_regular(path: str | os.PathLike, what: str = "file") -> IO[bytes]:
+def open_regular(path: str | os.PathLike, what: str = "file", *,
+                 error: type[Exception] = DataError) -> IO[bytes]:
     """Open an existing regular file for binary reading, never through a link.
 
     Links are refused (``O_NOFOLLOW``), and so are FIFOs, sockets and devices (opened
@@ -106,7 +108,7 @@ def open_regular(path: str | os.PathLike, what: str = "file") -> IO[bytes]:
     Raises
     ------
     DataError
-        ``path`` is a link or not a regular file.
+        ``path`` is a link or not a regular file (or ``error``).
     OSError
         ``path`` does not exist or cannot be read.
     """
@@ -115,12 +117,12 @@ def open_regular(path: str | os.PathLike, what: str = "file") -> IO[bytes]:
         fd = os.open(path, os.O_RDONLY | _NOFOLLOW | _NONBLOCK | _CLOEXEC)
     except OSError as exc:
         if exc.errno == errno.ELOOP:
-            check_not_link(path, what)
+            check_not_link(path, what, error=error)
         raise
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            raise DataError(f"{path}: the {what} is not a regular file (a FIFO, socket or "
+            raise error(f"{path}: the {what} is not a regular file (a FIFO, socket or "
                             "device); allowed: a regular file")
         if _NONBLOCK:
             os.set_blocking(fd, True)

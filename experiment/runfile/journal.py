@@ -15,7 +15,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pyarrow as pa
 
-from hoid.atomic import fsync_dir
+from hoid.atomic import check_not_link, fsync_dir, link_no_clobber, open_regular, temp_file
 
 from .format import COLUMN_NAMES, COLUMNS, JournalWriteError, RunFileError, run_schema
 from .reader import meta_of_schema
@@ -45,7 +45,8 @@ class Journal:
 
     def __init__(self, path: str | os.PathLike, meta: Mapping[str, Any], batch_rows: int):
         self.path = Path(path)
-        if self.path.exists():
+        check_not_link(self.path, "journal", error=RunFileError)
+        if os.path.lexists(self.path):
             raise RunFileError(f"journal {self.path} already exists; run `python -m experiment "
                                f"recover {self.path.parent}` first")
         m = dict(meta)
@@ -54,22 +55,29 @@ class Journal:
         self.batch_rows = max(1, int(batch_rows))
         self.rows_written = 0
         self._failed: JournalWriteError | None = None
-        # the header goes to a temporary name first, so a journal never lacks its header
-        tmp = self.path.with_name(self.path.name + f".tmp-{os.getpid()}")
+        # the header goes to a new file under a random name first (never through a link),
+        # so a journal never lacks its header; it then gets its name only if the name is
+        # free (a hard link: the open handle writes the same file)
+        tmp: Path | None = None
         try:
-            self._f = open(tmp, "wb")
+            fd, tmp = temp_file(self.path)
+            self._f = os.fdopen(fd, "wb")
             try:
                 self._writer = pa.ipc.new_stream(self._f, self._schema)
                 # the stream writer emits the schema lazily; an empty batch forces it out now
                 self._writer.write_batch(pa.RecordBatch.from_arrays(
                     [pa.array([], type=t) for _, t, _, _ in COLUMNS], schema=self._schema))
                 self._sync()
-                os.rename(tmp, self.path)  # the open handle follows the file
+                link_no_clobber(tmp, self.path)
             except BaseException:
                 self._f.close()
                 raise
+        except FileExistsError:
+            raise RunFileError(f"journal {self.path} already exists; run `python -m experiment "
+                               f"recover {self.path.parent}` first") from None
         except OSError as exc:
-            tmp.unlink(missing_ok=True)
+            if tmp is not None and os.path.lexists(tmp):
+                os.unlink(tmp)
             raise JournalWriteError(f"{self.path}: cannot create the run's journal "
                                     f"({exc.strerror or exc}); allowed: a writable folder "
                                     "with free space", self.path, 0) from None
@@ -166,7 +174,7 @@ def read_journal(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[s
     """All complete batches of a journal and its metadata; a torn last batch is dropped."""
     path = Path(path)
     try:
-        f = open(path, "rb")
+        f = open_regular(path, "journal", error=RunFileError)  # never a link; a FIFO is refused, not waited on
     except OSError as exc:
         raise RunFileError(f"journal {path} cannot be read ({exc.strerror or exc})") from None
     with f:

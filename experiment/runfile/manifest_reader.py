@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from hoid.atomic import open_regular
 from hoid.names import ID_RULE, is_id
 
 from .format import PHASES, RunFileError, shown
@@ -124,7 +125,8 @@ def read_manifest(path: str | os.PathLike, *, session: bool = False) -> dict[str
     """
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        with open_regular(path, "session manifest", error=ManifestError) as f:  # never through a link
+            raw = f.read()
     except FileNotFoundError:
         raise ManifestError(f"{path}: no session manifest") from None
     except OSError as exc:

@@ -18,6 +18,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from hoid.atomic import check_not_link, open_regular
+
 from .format import (COLUMN_NAMES, COLUMNS, META_KEY, RunFileError, data_checksum,
                      measurement_slice, validate_meta)
 
@@ -108,10 +110,12 @@ def meta_of_schema(schema: pa.Schema, where: Path, *, journal: bool = False) -> 
 
 def _read_parquet(path: Path, reader: Callable[[Path], Any]) -> Any:
     """``reader(path)`` (schema or table) with one clear error for a missing or bad file."""
+    check_not_link(path, "run file", error=RunFileError)
     if not path.is_file():
         raise RunFileError(f"{path}: no such run file")
     try:
-        return reader(path)
+        with open_regular(path, "run file", error=RunFileError) as f:  # never a link, a FIFO or a device
+            return reader(f)
     except (pa.ArrowException, OSError) as exc:
         raise RunFileError(f"{path}: not a Parquet file or truncated (no valid Parquet "
                            f"footer): {exc}") from None

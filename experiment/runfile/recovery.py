@@ -24,11 +24,11 @@ from .writer import write_run
 __all__ = ["recover_journal", "find_journals", "find_temp_files", "clean_temp_files",
            "recover_all", "Recovered"]
 
-#: temporary files of run files and journal headers: ``.<name>.tmp-<pid>``
+#: temporary files of run files and journal headers of earlier versions: ``.<name>.tmp-<pid>``
 _PID_TMP = re.compile(r"^\..+\.tmp-(?P<pid>\d+)$")
-#: temporary files of atomic rewrites (session manifest): ``.<name>.<random>.tmp``
+#: temporary files of every write (:func:`hoid.atomic.temp_file`): ``.<name>.<random>.tmp``
 _ATOMIC_TMP = re.compile(r"^\..+\.[A-Za-z0-9_]+\.tmp$")
-#: an atomic rewrite takes milliseconds; older temporary files are left over
+#: a write takes milliseconds to seconds; older temporary files are left over
 _ATOMIC_TMP_AGE_S = 60.0
 
 

@@ -1,4 +1,11 @@
-"""Writing run files: crash-safe, never overwriting, with the data checksum."""
+"""Writing run files: crash-safe, never overwriting, never through a link, with the data
+checksum.
+
+A run file is written to a new temporary file under a random name
+(:func:`hoid.atomic.temp_file`: ``O_CREAT | O_EXCL | O_NOFOLLOW``) and linked into place
+only if its name is free (:func:`hoid.atomic.link_no_clobber`), so a link planted in the
+data folder, under the temporary or the final name, is never written through.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +17,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from hoid.atomic import fsync_dir
+from hoid import atomic
+from hoid.atomic import check_not_link, fsync_dir
 
 from .format import (COLUMN_NAMES, COLUMNS, FORMAT_NAME, FORMAT_VERSION, META_KEYS, PHASES,
                      STATUSES, RunFileError, column_arrays, data_checksum, parse_run_filename,
@@ -20,31 +28,19 @@ __all__ = ["write_run", "link_no_clobber", "complete_meta", "rephase_run", "temp
 
 
 def temp_name(final: Path) -> Path:
-    """Temporary name next to ``final`` while it is written (``.<name>.tmp-<pid>``)."""
-    return final.with_name(f".{final.name}.tmp-{os.getpid()}")
+    """The pattern of temporary names next to ``final`` (``.<name>.<random hex>.tmp``);
+    the files themselves come from :func:`hoid.atomic.temp_file`."""
+    return final.with_name(f".{final.name}.*{atomic.TEMP_SUFFIX}")
 
 
 def link_no_clobber(tmp: Path, final: Path) -> None:
-    """Move ``tmp`` to ``final`` atomically, refusing if ``final`` exists.
-
-    A hard link fails with ``FileExistsError`` when the target exists, which makes the
-    check and the move one atomic step; where hard links are not supported the
-    existence check is followed by ``os.replace``.
-    """
+    """Move ``tmp`` to ``final`` atomically, refusing if ``final`` exists (a file or a
+    link); see :func:`hoid.atomic.link_no_clobber`."""
     try:
-        os.link(tmp, final)
+        atomic.link_no_clobber(tmp, final)
     except FileExistsError:
-        os.unlink(tmp)
-        raise RunFileError(f"run file {final} already exists; run files are never overwritten")
-    except OSError:
-        if final.exists():
-            os.unlink(tmp)
-            raise RunFileError(
-                f"run file {final} already exists; run files are never overwritten") from None
-        os.replace(tmp, final)
-    else:
-        os.unlink(tmp)
-    fsync_dir(final.parent)
+        raise RunFileError(f"run file {final} already exists; run files are never "
+                           "overwritten") from None
 
 
 def complete_meta(meta: Mapping[str, Any], columns: Mapping[str, np.ndarray] | None
@@ -94,21 +90,23 @@ def write_run(path: str | os.PathLike, columns: Mapping[str, Any],
         is left behind.
     """
     path = Path(path)
-    if path.exists():
+    check_not_link(path, "run file", error=RunFileError)
+    if os.path.lexists(path):
         raise RunFileError(f"run file {path} already exists; run files are never overwritten")
     cols = column_arrays(columns)
     meta = complete_meta(meta, cols)
     table = pa.Table.from_arrays([pa.array(cols[n], type=t) for n, t, _, _ in COLUMNS],
                                  schema=run_schema(meta))
-    tmp = temp_name(path)
+    fd, tmp = atomic.temp_file(path)
     try:
-        with open(tmp, "wb") as f:
+        with os.fdopen(fd, "wb") as f:
             pq.write_table(table, f, compression="zstd")
             f.flush()
             os.fsync(f.fileno())
         link_no_clobber(tmp, path)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
         raise
     return path
 
