@@ -31,6 +31,7 @@ import sys
 import time
 from pathlib import Path
 
+from hoid.errors import in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
 
 __all__ = ["main"]
@@ -51,7 +52,7 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="interpolate raw coefficients instead of forcing-normalised ones")
     p.add_argument("--include-incomplete", action="store_true",
                    help="also use runs whose status is partial/aborted/invalid")
-    p.add_argument("--ssid-density", type=int, default=None,
+    p.add_argument("--ssid-density", type=in_range("--ssid-density", 1, 50, integer=True), default=None,
                    help="SSID candidate-pool density (default: the coarse analysis default)")
     p.add_argument("--operator-model", metavar="KIND", default=None,
                    help="operator equalisation to fit when the plant is not a gain, 1/s or 1/s^2: "
@@ -91,8 +92,10 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--security", metavar="FILE",
                    help="TOML file naming the lab's CA certificate and this machine's "
                         "certificate and key (ca_file, cert, key) for a tls:// scheduler")
-    b.add_argument("--workers", type=int, default=2, help="LocalCluster workers (default: %(default)s)")
-    b.add_argument("--threads", type=int, default=1, help="threads per worker (default: %(default)s)")
+    b.add_argument("--workers", type=in_range("--workers", 1, 1024, integer=True), default=2,
+                   help="LocalCluster workers (default: %(default)s)")
+    b.add_argument("--threads", type=in_range("--threads", 1, 1024, integer=True), default=1,
+                   help="threads per worker (default: %(default)s)")
     b.add_argument("--no-processes", action="store_true", help="LocalCluster with threads, not processes")
     b.add_argument("--dashboard", action="store_true",
                    help="serve the Dask dashboard on loopback and print its URL")
@@ -106,7 +109,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--protocol", default="bentinck2020",
                    help="protocol name or TOML path (default: %(default)s)")
     d.add_argument("--subject", default="S01", help="subject id of the virtual operator (default: %(default)s)")
-    d.add_argument("--seed", type=int, default=2020, help="remnant seed of the virtual operator (default: %(default)s)")
+    d.add_argument("--seed", type=in_range("--seed", 0, 2**32 - 1, integer=True), default=2020, help="remnant seed of the virtual operator (default: %(default)s)")
     _add_analysis_options(d)
     im = sub.add_parser("import", help="recordings (CSV, NPZ, .mat) to run files from a TOML mapping", formatter_class=argparse.RawDescriptionHelpFormatter,
                         epilog=epilog("python -m analysis import mapping.toml --out data --dry-run",
@@ -132,7 +135,7 @@ def _parser() -> argparse.ArgumentParser:
                         epilog=epilog("python -m analysis bench --repeats 1"))
     be.add_argument("--root", default="bench-output/cohort", help="cohort folder (simulated once; default: %(default)s)")
     be.add_argument("--out", default="bench-output/batch", help="batch output folder (default: %(default)s)")
-    be.add_argument("--repeats", type=int, default=3, help="timed pairs (default: %(default)s; medians reported)")
+    be.add_argument("--repeats", type=in_range("--repeats", 1, 1000, integer=True), default=3, help="timed pairs (default: %(default)s; medians reported)")
     be.add_argument("--no-report", action="store_true", help="time the batch without HTML reports")
     return p
 

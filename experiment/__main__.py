@@ -13,6 +13,7 @@ import os
 import sys
 from pathlib import Path
 
+from hoid.errors import in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
 
 __all__ = ["main"]
@@ -74,31 +75,37 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--resume", action="store_true", help="continue an interrupted session")
     s.add_argument("--config", help="lab config TOML (display size and index, joystick, console); "
                    "default $MANCTL_EXPERIMENT_CONFIG or ~/.config/manctl/experiment.toml")
-    s.add_argument("--order-row", type=int, metavar="N",
+    s.add_argument("--order-row", type=in_range("--order-row", 1, 10_000, integer=True), metavar="N",
                    help="condition-order row N (1-based, as `latin-square` and `plan` print it) "
                         "instead of the row from the subject id")
     s.add_argument("--calibration", metavar="FILE",
                    help="joystick calibration written by `calibrate --out` (no calibration "
                         "screens)")
-    s.add_argument("--run-in", type=float, metavar="S", help="override the run-in, s")
-    s.add_argument("--measurement", type=float, metavar="S",
+    s.add_argument("--run-in", type=in_range("--run-in", 0, 3600, "s"), metavar="S",
+                   help="override the run-in, s")
+    s.add_argument("--measurement", type=in_range("--measurement", 0.01, 3600, "s"), metavar="S",
                    help="override the measurement time, s (must be one base period of the "
                         "forcing, or analysis refuses the runs)")
     s.add_argument("--allow-unanalysable", action="store_true",
                    help="accept run timing that analysis will refuse (set-up checks, demos); "
                         "recorded in the manifest")
-    s.add_argument("--reconnect-timeout", type=float, metavar="S",
+    s.add_argument("--reconnect-timeout", type=in_range("--reconnect-timeout", 0, 86400, "s"),
+                   metavar="S",
                    help="s to wait for a lost joystick before stopping (default: forever; 0 headless)")
-    s.add_argument("--seed", type=int, help="session seed (virtual operator remnant)")
+    s.add_argument("--seed", type=in_range("--seed", 0, 2**32 - 1, integer=True),
+                   help="session seed (virtual operator remnant)")
     s.add_argument("--quiet", action="store_true", help="no per-run lines")
 
     pl = _sub(sub, "plan", "print the planned session of a subject (order, runs, rule, time)",
              "python -m experiment plan --protocol bentinck2020 --subject S03")
     pl.add_argument("--protocol", required=True, help="protocol name (protocols/) or TOML path")
     pl.add_argument("--subject", required=True, type=_subject_id, help="subject id, e.g. S03")
-    pl.add_argument("--order-row", type=int, metavar="N", help="condition-order row N (1-based)")
-    pl.add_argument("--run-in", type=float, metavar="S", help="override the run-in, s")
-    pl.add_argument("--measurement", type=float, metavar="S", help="override the measurement time, s")
+    pl.add_argument("--order-row", type=in_range("--order-row", 1, 10_000, integer=True),
+                    metavar="N", help="condition-order row N (1-based)")
+    pl.add_argument("--run-in", type=in_range("--run-in", 0, 3600, "s"), metavar="S",
+                    help="override the run-in, s")
+    pl.add_argument("--measurement", type=in_range("--measurement", 0.01, 3600, "s"), metavar="S",
+                    help="override the measurement time, s")
 
     d = _sub(sub, "devices", "list joysticks (name, GUID, axes) and displays (index, size)",
              "python -m experiment devices --json")
@@ -112,7 +119,8 @@ def _parser() -> argparse.ArgumentParser:
 
     ls = _sub(sub, "latin-square", "print a Williams balanced Latin square",
              "python -m experiment latin-square 4 --labels SI-t,SI-td,DI-t,DI-td")
-    ls.add_argument("n", type=int, help="number of conditions")
+    ls.add_argument("n", type=in_range("n", 1, 64, "conditions", integer=True),
+                    help="number of conditions (1 to 64)")
     ls.add_argument("--labels", help="comma-separated condition names")
 
     r = _sub(sub, "replay", "re-simulate a run and check x and e",
@@ -120,7 +128,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("runs", nargs="+", help="run file(s)")
     r.add_argument("--render", help="write a strip image (PNG) or, with --frames, a folder")
     r.add_argument("--frames", action="store_true", help="write single frames instead of a strip")
-    r.add_argument("--every", type=float, default=1.0, help="s between rendered frames (default: 1)")
+    r.add_argument("--every", type=in_range("--every", 1e-3, 3600, "s"), default=1.0,
+                   help="s between rendered frames (default: 1)")
     r.add_argument("--json", action="store_true", help="print JSON instead of text")
 
     rc = _sub(sub, "recover", "turn leftover crash journals into run files and remove temporary "

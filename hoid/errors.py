@@ -16,7 +16,8 @@ from typing import Any, Callable, Iterable
 from hoid.exitcodes import ExitCode
 
 __all__ = ["HoidError", "ParameterError", "DataError", "ProtocolError", "OutputError",
-           "check_option", "exit_status", "error_line", "cli_main", "output_error"]
+           "check_option", "check_range", "in_range", "exit_status", "error_line", "cli_main",
+           "output_error"]
 
 
 class HoidError(ValueError):
@@ -57,6 +58,43 @@ def check_option(name: str, value: Any, allowed: Iterable[Any]) -> Any:
             f"{name}={value!r} is not allowed; choose one of {', '.join(map(repr, allowed))}"
         )
     return value
+
+
+def check_range(name: str, value: Any, lo: float, hi: float, unit: str = "", *,
+                integer: bool = False) -> Any:
+    """Return ``value`` if it is a finite number (an integer with ``integer``) in
+    ``[lo, hi]``, else raise :class:`ParameterError` naming the allowed range."""
+    import math
+
+    kind = "an integer" if integer else "a number"
+    ok = (isinstance(value, int) if integer else isinstance(value, (int, float))) \
+        and not isinstance(value, bool) and math.isfinite(value) and lo <= value <= hi
+    if not ok:
+        raise ParameterError(f"{name} {value!r} is not allowed; allowed: {kind} from {lo:g} "
+                             f"to {hi:g} {unit}".rstrip())
+    return value
+
+
+def in_range(name: str, lo: float, hi: float, unit: str = "", *,
+             integer: bool = False) -> Callable[[str], Any]:
+    """An ``argparse`` ``type=`` that parses a number and applies :func:`check_range`
+    (a value out of range is a usage error, exit status 2, in one line)."""
+    import argparse
+
+    def parse(text: str) -> Any:
+        try:
+            value = int(text) if integer else float(text)
+            return check_range(name, value, lo, hi, unit, integer=integer)
+        except (ValueError, ParameterError) as exc:
+            if isinstance(exc, ParameterError):
+                raise argparse.ArgumentTypeError(str(exc)) from None
+            kind = "an integer" if integer else "a number"
+            raise argparse.ArgumentTypeError(
+                f"{name} {text!r} is not allowed; allowed: {kind} from {lo:g} to {hi:g} "
+                f"{unit}".rstrip()) from None
+
+    parse.__name__ = name  # argparse names the type in some messages
+    return parse
 
 
 #: errors of writing (the output folder), as opposed to reading an input

@@ -68,6 +68,32 @@ _DEFAULTS = {"forcing", "display", "preview_time", "target_realisations", "distu
 DISTURBANCE_SCALINGS = ("plant_input", "output_equivalent")
 
 
+#: upper bounds of every numeric protocol value: (largest allowed, unit); far above any
+#: experiment's needs, low enough that a session's arrays fit in memory and it ends
+LIMITS: Mapping[str, tuple[float, str]] = MappingProxyType({
+    "timing.fs": (2000.0, "Hz"),
+    "timing.duration": (3600.0, "s"),
+    "timing.run_in": (3600.0, "s"),
+    "timing.measurement": (3600.0, "s"),
+    "timing.max_missed_steps": (10_000_000, "steps"),
+    "timing.max_lateness_p99_ms": (10_000.0, "ms"),
+    "session.familiarisation_runs": (100, "runs"),
+    "session.measurement_runs": (100, "runs"),
+    "session.break_every": (1000, "runs"),
+    "session.break_s": (3600.0, "s"),
+    "session.training.window": (100, "runs"),
+    "session.training.min_runs": (1000, "runs"),
+    "session.training.max_runs": (1000, "runs"),
+    "session.training.tolerance": (10.0, "(coefficient of variation)"),
+    "preview_time": (10.0, "s"),
+    "plant coefficient": (1e6, ""),
+    "instruction line": (300, "characters"),
+    "operator parameter": (1e4, "(gains, s, rad/s)"),
+})
+#: the placeholders an instruction line may hold (experiment.instructions fills them in)
+INSTRUCTION_FIELDS = ("where", "ahead", "axis", "preview_s", "control")
+
+
 def _is_num(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
@@ -137,8 +163,34 @@ class _Loader:
         for k, v in ins.items():
             if not (isinstance(v, list) and v and all(isinstance(x, str) for x in v)):
                 raise self.err(f"instructions.{k}", v, "must be a non-empty list of strings (lines)")
+            for line in v:
+                self.instruction_line(f"instructions.{k}", line)
             out[k] = tuple(v)
         return MappingProxyType(out)
+
+    def bound(self, key: str, v: Any, limit: str | None = None) -> None:
+        """Refuse ``v`` above the :data:`LIMITS` entry of ``limit`` (default ``key``)."""
+        hi, unit = LIMITS[limit or key]
+        if _is_num(v) and abs(v) > hi:
+            raise self.err(key, v, f"must be at most {hi:g} {unit}".rstrip())
+
+    def instruction_line(self, key: str, line: str) -> None:
+        import string
+
+        hi = int(LIMITS["instruction line"][0])
+        if len(line) > hi:
+            raise self.err(key, line[:40] + "…", f"lines must be at most {hi} characters")
+        try:
+            fields = [(name, spec, conv) for _, name, spec, conv in string.Formatter().parse(line)
+                      if name is not None]
+        except ValueError as exc:
+            raise self.err(key, line, f"is not a valid line ({exc}); write {{{{ and }}}} for "
+                                      "braces") from None
+        for name, spec, conv in fields:
+            if name not in INSTRUCTION_FIELDS or spec or conv:
+                raise self.err(key, line, "placeholders must be one of "
+                               + ", ".join("{" + f + "}" for f in INSTRUCTION_FIELDS)
+                               + " (without format specifications)")
 
     def timing(self, t: Any) -> RunTiming:
         self.keys("timing", t, {"duration", "run_in", "measurement", "fs", "max_missed_steps",
@@ -152,6 +204,7 @@ class _Loader:
         for k, v in t.items():
             if not _is_num(v):
                 raise self.err(f"timing.{k}", v, "must be a finite number (s, or Hz for fs)")
+            self.bound(f"timing.{k}", v)
         v = {**RunTiming().to_dict(), **t}
         if v["fs"] <= 0:
             raise self.err("timing.fs", v["fs"], "must be > 0 (Hz)")
@@ -178,6 +231,7 @@ class _Loader:
             if not ok:
                 raise self.err(f"session.training.{k}", v, "must be a number > 0 (coefficient of variation)"
                                if k == "tolerance" else "must be an integer >= 1 (runs)")
+            self.bound(f"session.training.{k}", v)
         try:
             rule = TrainingRule(**tr)
         except HoidError as exc:
@@ -190,6 +244,7 @@ class _Loader:
                     raise self.err(f"session.{k}", v, "must be a number >= 0 (s)")
             elif not (isinstance(v, int) and not isinstance(v, bool) and v >= (1 if k == "measurement_runs" else 0)):
                 raise self.err(f"session.{k}", v, f"must be an integer >= {1 if k == 'measurement_runs' else 0}")
+            self.bound(f"session.{k}", v)
         kw = {k: v for k, v in s.items() if k != "training"}
         try:
             return SessionPlan(training=rule, **kw)
@@ -273,12 +328,18 @@ class _Loader:
                 plant = from_spec(c["plant"])
             except HoidError as exc:
                 raise self.err(f"{p}.plant", c["plant"], str(exc)) from None
+            hi = LIMITS["plant coefficient"][0]
+            coefs = [float(x) for x in (*plant.num, *plant.den, plant.K)]
+            if not all(math.isfinite(x) and abs(x) <= hi for x in coefs):
+                raise self.err(f"{p}.plant", c["plant"], f"gain and coefficients must be at most "
+                               f"{hi:g} in magnitude (the plant output must stay finite)")
             display = c.get("display", "preview")
             if display not in DISPLAYS:
                 raise self.err(f"{p}.display", display, f"must be one of {', '.join(DISPLAYS)}")
             tp = c.get("preview_time")
             if tp is None or not _is_num(tp) or tp < 0:
                 raise self.err(f"{p}.preview_time", tp, "must be a number >= 0 (s)")
+            self.bound(f"{p}.preview_time", tp, "preview_time")
             if display == "preview" and tp <= 0:
                 raise self.err(f"{p}.preview_time", tp, "must be > 0 s for display = 'preview'")
             if display != "preview" and tp != 0:
@@ -313,6 +374,7 @@ class _Loader:
                 raise self.err(f"{p}.{k}", v, f"unknown operator key; allowed: {', '.join(OPERATOR_KEYS)}")
             if not _is_num(v) or v < 0:
                 raise self.err(f"{p}.{k}", v, "must be a finite number >= 0")
+            self.bound(f"{p}.{k}", v, "operator parameter")
         for k in ("K_e", "omega_nms", "zeta_nms", "T_lr"):
             if k in op and op[k] <= 0:
                 raise self.err(f"{p}.{k}", op[k], "must be > 0")
