@@ -45,6 +45,23 @@ def discover_subjects(root: str | os.PathLike) -> list[Path]:
                   and (any(p.glob("*.parquet")) or (p / "session.json").is_file()))
 
 
+def skipped_folders(root: str | os.PathLike) -> list[str]:
+    """One line per folder under ``root`` that :func:`discover_subjects` does not take
+    (hidden, ``_``-prefixed outputs, or without run files and manifest), so none is
+    passed over without a word."""
+    root = Path(root)
+    taken = set(discover_subjects(root))
+    out = []
+    for p in sorted(root.iterdir()):
+        if not p.is_dir() or p in taken or p.name == COHORT_DIR:
+            continue
+        why = ("a hidden folder" if p.name.startswith(".") else
+               "an output folder (starts with _)" if p.name.startswith("_") else
+               "no run files (*.parquet) and no session.json")
+        out.append(f"{p}: not analysed: {why}")
+    return out
+
+
 def input_hash(folder: str | os.PathLike, options: Mapping[str, Any]) -> str:
     """SHA-256 over the subject's inputs (file names and contents) and the options."""
     h = hashlib.sha256()
@@ -144,6 +161,7 @@ class BatchSummary:
 
     def text(self) -> str:
         lines = [f"batch: {len(self.records)} subjects in {self.wall_time:.1f} s on {self.cluster}"]
+        lines += [f"  {n}" for n in self.notes]
         for r in self.records:
             msg = f" — {r['message']}" if r.get("message") else ""
             lines.append(f"  {r['subject']:<12} {r['status']:<9} {r['wall_time']:7.1f} s{msg}")
@@ -266,7 +284,8 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
     if not todo:
         order = {f.name: i for i, f in enumerate(folders)}
         records.sort(key=lambda r: order.get(r["subject"], len(order)))
-        summary = BatchSummary(records, Path(out), 0.0, "no cluster (all subjects unchanged)")
+        summary = BatchSummary(records, Path(out), 0.0, "no cluster (all subjects unchanged)",
+                               notes=skipped_folders(root))
         cohort = Path(out) / COHORT_DIR
         if (cohort / "status.parquet").is_file() and (not report or (cohort / "report.html").is_file()):
             summary.cohort_dir = cohort   # nothing changed: the cohort outputs stand
@@ -297,7 +316,7 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         close(client, cluster)
     order = {f.name: i for i, f in enumerate(folders)}
     records.sort(key=lambda r: order.get(r["subject"], len(order)))
-    summary = BatchSummary(records, Path(out), 0.0, desc)
+    summary = BatchSummary(records, Path(out), 0.0, desc, notes=skipped_folders(root))
     summary.cohort_dir = write_cohort(out, summary.frame(), report=report)
     summary.wall_time = time.perf_counter() - t0
     return summary

@@ -204,6 +204,12 @@ def load_run(path: str | os.PathLike) -> MeasurementRun:
         k_d, a_d = np.zeros(0, np.int64), np.zeros(0)
     else:
         k_d, a_d, _ = _forcing(path, dist, "disturbance", T)
+    n_meas = int(round(T * fs))
+    for which, k in (("target", k_t), ("disturbance", k_d)):
+        if k.size and (k.min() < 1 or 2 * k.max() >= n_meas):
+            raise _fault(path, f"metadata forcing.{which}.harmonics run from {int(k.min())} to "
+                               f"{int(k.max())}; allowed: 1 to {(n_meas - 1) // 2} (below the "
+                               f"Nyquist frequency of {n_meas} samples per base period)")
     check_forcing(sig, fs=fs, run_in=run_in, measurement=T, k_t=k_t, k_d=k_d, where=str(path))
     try:
         plant = ControlledElement.from_dict(meta["plant"])

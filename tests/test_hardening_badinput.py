@@ -165,8 +165,8 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
                                        "--scheduler", "tcp://127.0.0.1:9"], data,
          ["--scheduler 'tcp://127.0.0.1:9'", "no Dask scheduler reachable"]),
         ("scheduler-not-address", A + ["batch", str(V1), "--out", str(tmp / "o4"),
-                                       "--scheduler", "tcp://:x"], data,
-         ["--scheduler 'tcp://:x' is not an address", "tcp://HOST:PORT"]),
+                                       "--scheduler", "tcp://:x"], ExitCode.USAGE,
+         ["--scheduler 'tcp://:x' is not an address", "tls://HOST:PORT"]),
         # --- experiment session: protocol values, ids, resume
         ("gain-abc", E + sess + ["--protocol", str(_protocol(
             tmp, "gain", "gain = 1.5", 'gain = "abc"'))], data,
