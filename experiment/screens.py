@@ -209,7 +209,8 @@ class Screens:
 
 @contextlib.contextmanager
 def stop_on_sigterm(screens: Screens) -> Iterator[None]:
-    """While inside, SIGTERM asks ``screens`` to stop the session (resumable).
+    """While inside, SIGTERM and SIGHUP (the terminal that started the session closed)
+    ask ``screens`` to stop the session (resumable, reason ``"SIGTERM"``/``"SIGHUP"``).
 
     Installed before SDL starts, so SDL keeps this handler instead of its own (it only
     installs one where none is set).  Only the main thread can set handlers; elsewhere
@@ -220,11 +221,13 @@ def stop_on_sigterm(screens: Screens) -> Iterator[None]:
         return
 
     def handler(signum, frame):  # runs in the main thread between two bytecodes
-        screens.request_stop("SIGTERM")
+        screens.request_stop(signal.Signals(signum).name)
 
-    old = signal.signal(signal.SIGTERM, handler)
+    sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    old = {s: signal.signal(s, handler) for s in sigs}
     try:
         yield
     finally:
         # None: the old handler was not Python's (SDL's, from an earlier start)
-        signal.signal(signal.SIGTERM, old if old is not None else signal.SIG_DFL)
+        for s, h in old.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)

@@ -357,6 +357,8 @@ def run_path_of_journal(journal: Any) -> Path:
     """Run file that a journal belongs to."""
     p = Path(journal)
     name = p.name
-    if not (name.startswith(".") and name.endswith(JOURNAL_SUFFIX)):
-        raise RunFileError(f"{p} is not a journal (.<run>.parquet{JOURNAL_SUFFIX})")
-    return p.with_name(name[1:-len(JOURNAL_SUFFIX)])
+    run = name[1:-len(JOURNAL_SUFFIX)] if name.endswith(JOURNAL_SUFFIX) else ""
+    if not (name.startswith(".") and run.endswith(".parquet") and len(run) > len(".parquet")):
+        raise RunFileError(f"{p} is not a journal of a run; allowed: .<run>.parquet"
+                           f"{JOURNAL_SUFFIX} (it is left in place)")
+    return p.with_name(run)

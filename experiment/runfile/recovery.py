@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -65,14 +67,19 @@ def recover_journal(journal: str | os.PathLike) -> tuple[Path, str]:
     """
     journal = Path(journal)
     run_path = run_path_of_journal(journal)
-    if run_path.exists():
+    st = os.lstat(journal)
+    if not stat.S_ISREG(st.st_mode):  # a link or a FIFO named like a journal: never opened
+        raise RunFileError(f"{journal}: named like a journal but not a regular file (a link, "
+                           "FIFO or device); it is left in place; allowed: a journal written "
+                           "by the run loop")
+    if os.path.lexists(run_path):
         journal.unlink()
         fsync_dir(journal.parent)
         return run_path, "already-complete"
     try:
         cols, meta = read_journal(journal)
     except RunFileError:
-        if journal.stat().st_size > 0:
+        if st.st_size > 0:
             raise
         journal.unlink()  # created but never written: nothing to recover
         fsync_dir(journal.parent)
@@ -124,14 +131,15 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def find_temp_files(directory: str | os.PathLike) -> list[Path]:
-    """Temporary files left by interrupted writes in ``directory`` and its subject folders.
+def find_temp_files(directory: str | os.PathLike, *, depth: int = 1) -> list[Path]:
+    """Temporary files left by interrupted writes in ``directory`` and (``depth=1``) its
+    subject folders.
 
     Those of a process still running are not listed (its writes are in progress).
     """
     now = time.time()
     out = []
-    for folder in _folders(Path(directory)):
+    for folder in _folders(Path(directory)) if depth else [Path(directory)]:
         for p in sorted(folder.iterdir()):
             if not p.is_file():
                 continue
@@ -148,7 +156,7 @@ def find_temp_files(directory: str | os.PathLike) -> list[Path]:
     return out
 
 
-def clean_temp_files(directory: str | os.PathLike) -> list[Path]:
+def clean_temp_files(directory: str | os.PathLike, *, depth: int = 1) -> list[Path]:
     """Delete the temporary files :func:`find_temp_files` lists; returns them.
 
     They never hold the only copy of data: a run file's temporary copy is written while
@@ -156,7 +164,7 @@ def clean_temp_files(directory: str | os.PathLike) -> list[Path]:
     the previous complete manifest.
     """
     removed = []
-    for p in find_temp_files(directory):
+    for p in find_temp_files(directory, depth=depth):
         try:
             p.unlink()
             removed.append(p)
@@ -173,10 +181,12 @@ class Recovered:
 
     journal: Path
     run_path: Path | None
-    what: str  # recovered, recovered-complete, already-complete, empty, failed
+    what: str  # recovered, recovered-complete, already-complete, empty, removed, failed
     error: BaseException | None = None
 
     def line(self) -> str:
+        if self.what == "removed":
+            return f"removed temporary file: {self.journal}"
         if self.error is None:
             return f"{self.what}: {self.run_path}"
         msg = str(self.error).splitlines()[0] if str(self.error) else type(self.error).__name__
@@ -185,17 +195,52 @@ class Recovered:
         return f"failed: {msg}"
 
 
-def recover_all(directory: str | os.PathLike) -> list[Recovered]:
+def recover_all(directory: str | os.PathLike, *, lock: bool = True,
+                on_folder: Callable[[Path, list[Recovered]], None] | None = None,
+                clean: bool = False) -> list[Recovered]:
     """Recover every journal under ``directory`` (and its subject folders).
 
     Never stops at a failure: each journal's outcome is returned, failures with their
-    error (the journal is then left in place).
+    error (the journal is then left in place).  With ``lock`` each folder is recovered
+    while holding its session lock (:class:`~experiment.runfile.lock.SubjectLock`): a
+    folder in use by a session is not touched, and reported once (its error a
+    :class:`~experiment.runfile.lock.SubjectBusyError`).  ``on_folder(folder, results)``
+    runs for each folder still under its lock (to bring its manifest in step); with
+    ``clean`` its leftover temporary files are removed first.
     """
-    out = []
+    from .lock import SubjectBusyError, SubjectLock
+
+    by_folder: dict[Path, list[Path]] = {}
     for j in find_journals(directory):
+        by_folder.setdefault(j.parent, []).append(j)
+    if clean:
+        for folder in _folders(Path(directory)):
+            by_folder.setdefault(folder, [])
+    out: list[Recovered] = []
+    for folder in sorted(by_folder):
+        held = None
+        if lock:
+            try:
+                held = SubjectLock(folder, command="experiment recover", create=False).acquire()
+            except SubjectBusyError as exc:
+                out.append(Recovered(folder, None, "failed", exc))
+                continue
+            except FileNotFoundError:  # removed meanwhile
+                continue
         try:
-            path, what = recover_journal(j)
-            out.append(Recovered(j, path, what))
-        except (RunFileError, OSError) as exc:
-            out.append(Recovered(j, None, "failed", exc))
+            if clean:
+                out += [Recovered(p, None, "removed") for p in clean_temp_files(folder, depth=0)]
+            mine = []
+            for j in by_folder[folder]:
+                try:
+                    path, what = recover_journal(j)
+                    mine.append(Recovered(j, path, what))
+                except (RunFileError, OSError, ValueError) as exc:
+                    mine.append(Recovered(j, None, "failed", exc))
+            out += mine
+            if on_folder is not None:
+                on_folder(folder, mine)
+        finally:
+            if held is not None:
+                held.release()
     return out
