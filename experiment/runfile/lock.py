@@ -85,7 +85,7 @@ class SubjectLock:
         What takes the lock (``"experiment session"``, ``"experiment recover"``), named
         to whoever is refused.
     create : bool
-        Create the folder and the lock file when missing.
+        Create the folder when missing (the lock file is created in any case).
 
     Attributes
     ----------
@@ -112,16 +112,14 @@ class SubjectLock:
         check_not_link(self.path, "session lock")
         if self.create:
             self.folder.mkdir(parents=True, exist_ok=True)
-        flags = os.O_RDWR | _NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK
-        if self.create:
-            flags |= os.O_CREAT
+        flags = os.O_RDWR | os.O_CREAT | _NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK
         try:
             fd = os.open(self.path, flags, 0o644)
         except OSError as exc:
             if exc.errno == errno.ELOOP:
                 check_not_link(self.path, "session lock")
             if isinstance(exc, FileNotFoundError) and not self.create:
-                raise
+                raise  # the folder is gone
             raise OutputError(f"{self.path}: cannot open the session lock "
                               f"({exc.strerror or exc}); allowed: a writable subject "
                               "folder") from None
