@@ -12,6 +12,7 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import Callable
 
 from hoid.errors import in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
@@ -174,6 +175,27 @@ def _spec(a):
     return spec
 
 
+class _StdoutLog:
+    """The session's lines on stdout.  When the reader of stdout goes away (``… | head``)
+    the session is asked to stop, resumable (exit status 4, ``stopped`` in the manifest),
+    rather than going on unseen or ending as if it had finished."""
+
+    def __init__(self) -> None:
+        self.on_closed: Callable[[str], None] | None = None
+
+    def __call__(self, line: str) -> None:
+        try:
+            print(line, flush=True)
+        except (BrokenPipeError, ValueError):  # ValueError: stdout itself was closed
+            try:  # later lines (and the interpreter's last flush) go nowhere
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+            except (OSError, ValueError):
+                pass
+            if self.on_closed is not None:
+                self.on_closed("stdout closed")
+
+
 def _session(a) -> int:
     from hoid.errors import ParameterError, ProtocolError
 
@@ -196,15 +218,18 @@ def _session(a) -> int:
               f"{cfg.display.screen_width_in:g} inch wide); give --config FILE or set "
               "$MANCTL_EXPERIMENT_CONFIG with [display] width_px, height_px, screen_width_in "
               "(docs/experiment.md)", file=sys.stderr, flush=True)
+    out = _StdoutLog()
     try:
         opts = SessionOptions(Path(a.data_dir), a.subject, input_kind=a.input,
                               headless=a.headless, fast=a.fast, resume=a.resume, config=cfg,
                               seed=a.seed, reconnect_timeout=a.reconnect_timeout,
                               order_row=a.order_row, calibration_file=a.calibration,
-                              log=(lambda s: None) if a.quiet else (lambda s: print(s, flush=True)))
+                              log=(lambda s: None) if a.quiet else out)
     except ParameterError as exc:
         raise _Usage(str(exc)) from None
-    return Session(spec, opts).run()
+    session = Session(spec, opts)
+    out.on_closed = session.screens.request_stop
+    return session.run()
 
 
 def _plan(a) -> int:
@@ -303,37 +328,37 @@ def _replay(a) -> int:
 def _recover(a) -> int:
     from experiment import runfile as rf
     from experiment.manifest_writer import MANIFEST_NAME, Manifest
+    from experiment.recovery import recovered_into
     from hoid.errors import error_line, exit_status
 
     d = Path(a.dir)
-    for p in rf.clean_temp_files(d):
-        print(f"removed temporary file: {p}")
-    results = rf.recover_all(d)
-    if not results:
+    problems: list[BaseException] = []
+
+    def in_step(folder: Path, done: list) -> None:
+        # under the folder's lock: the manifest follows its recovered runs (as resume does)
+        man = folder / MANIFEST_NAME
+        got = [r.run_path for r in done if r.error is None and r.what != "empty"]
+        if not got or not man.is_file():
+            return
+        try:
+            m = Manifest.load(man)
+            if recovered_into(m, got):
+                m.save()
+        except (rf.RunFileError, OSError) as exc:
+            print(f"failed: {error_line(exc)}", file=sys.stderr)
+            problems.append(exc)
+
+    # each folder while holding its session lock: one a session uses is left alone
+    results = rf.recover_all(d, clean=True, on_folder=in_step)
+    if not [r for r in results if r.what != "removed"]:
         print(f"no journals under {d}")
     status = ExitCode.OK
     for r in results:
         print(r.line(), file=sys.stderr if r.error else sys.stdout)
         if r.error is not None:
             status = max(status, exit_status(r.error))
-            continue
-        man = r.run_path.parent / MANIFEST_NAME
-        if not man.exists():
-            continue
-        try:  # keep the manifest in step (resume would do the same)
-            m = Manifest.load(man)
-            for rec in m.runs:
-                if rec["file"] == r.run_path.name and rec["status"] == "running":
-                    meta = rf.read_meta(r.run_path)
-                    extra = meta.get("extra") or {}
-                    rec.update(status=meta["status"], n_samples=meta["n_samples"],
-                               reason=meta["status_reason"], var_e=extra.get("var_e"),
-                               var_u=extra.get("var_u"), ended_utc=meta.get("ended_utc"))
-                    m.event("recovered", file=r.run_path.name)
-                    m.save()
-        except (rf.RunFileError, OSError) as exc:
-            print(f"failed: {error_line(exc)}", file=sys.stderr)
-            status = max(status, exit_status(exc))
+    for exc in problems:
+        status = max(status, exit_status(exc))
     return status
 
 

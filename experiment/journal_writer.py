@@ -91,5 +91,9 @@ class JournalWriter:
         """``{"path", "error"}`` of the failed write, None when every write succeeded."""
         if self.error is None:
             return None
-        return {"path": str(self.journal.path), "error": str(self.error)}
+        path = str(self.journal.path)
+        error = str(self.error)
+        if error.startswith(f"{path}: "):  # the path is given once, as "path"
+            error = error[len(path) + 2:]
+        return {"path": path, "error": error}
 

@@ -11,6 +11,7 @@ it and continues where the session stopped.  Its structure is read and checked b
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -62,7 +63,7 @@ class Manifest:
     def create(cls, path: Path, *, subject: str, session: str, protocol: Mapping[str, Any],
                plan: Mapping[str, Any], input_kind: str) -> "Manifest":
         """Create and save a new manifest; refuse if one exists."""
-        if path.exists():
+        if os.path.lexists(path):  # a link under the name counts: never written through
             raise SessionExistsError(
                 f"a session for subject {subject!r} already exists ({path}); continue it "
                 "with --resume, or use another subject id or --data-dir")

@@ -22,7 +22,8 @@ from experiment.manifest_writer import Manifest
 from experiment.plan import SessionSpec
 from experiment.scheduler import condition_order, steady_after
 
-__all__ = ["new_manifest", "resume_manifest", "finish_condition", "refile_measurement"]
+__all__ = ["new_manifest", "resume_manifest", "finish_condition", "refile_measurement",
+           "recovered_into", "settle_run"]
 
 
 def new_manifest(spec: SessionSpec, path: Path, *, subject: str, input_kind: str,
@@ -65,26 +66,51 @@ def resume_manifest(spec: SessionSpec, path: Path, *, input_kind: str,
     return m
 
 
+def settle_run(m: Manifest, rec: dict[str, Any], path: Path) -> None:
+    """A run's record takes its outcome from its run file (after a crash or a recovery)."""
+    meta = rf.read_meta(path)
+    extra = meta.get("extra") or {}
+    rec.update(status=meta["status"], n_samples=meta["n_samples"],
+               reason=meta.get("status_reason"), var_e=extra.get("var_e"),
+               var_u=extra.get("var_u"), rms_e=extra.get("rms_e"),
+               ended_utc=meta.get("ended_utc") or utc_now())
+    if meta.get("timing_verdict") is not None:
+        rec["timing_verdict"] = meta["timing_verdict"]
+
+
+def recovered_into(m: Manifest, recovered: list[Path]) -> list[str]:
+    """Bring the records of runs whose journals were just recovered in step with their run
+    files: a run recorded ``running``, or ``partial`` because its final write failed
+    (disk full), takes the run file's outcome (``complete`` when every sample had been
+    saved), so it is neither lost nor repeated.  Returns the files settled."""
+    names = {p.name: p for p in recovered}
+    out = []
+    for rec in m.runs:
+        p = names.get(rec.get("file"))
+        if p is not None and p.is_file() and rec["status"] in ("running", "partial"):
+            settle_run(m, rec, p)
+            m.event("recovered", file=p.name)
+            out.append(p.name)
+    return out
+
+
 def recover(spec: SessionSpec, m: Manifest, subject_dir: Path, log: Callable[[str], None]) -> None:
     """After a crash: journals → partial runs; runs still 'running' get their outcome."""
+    recovered = []
     for j in rf.find_journals(subject_dir) if subject_dir.is_dir() else []:
         if j.parent != subject_dir:
             continue
         p, what = rf.recover_journal(j)
         log(f"recovered {p.name} ({what})")
+        if what != "empty":
+            recovered.append(p)
+    recovered_into(m, recovered)
     for rec in m.runs:
         if rec["status"] != "running":
             continue
         p = subject_dir / rec["file"]
         if p.exists():
-            meta = rf.read_meta(p)
-            extra = meta.get("extra") or {}
-            rec.update(status=meta["status"], n_samples=meta["n_samples"],
-                       reason=meta.get("status_reason"), var_e=extra.get("var_e"),
-                       var_u=extra.get("var_u"), rms_e=extra.get("rms_e"),
-                       ended_utc=meta.get("ended_utc") or utc_now())
-            if meta.get("timing_verdict") is not None:
-                rec["timing_verdict"] = meta["timing_verdict"]
+            settle_run(m, rec, p)
         else:
             rec.update(status="partial", n_samples=0, ended_utc=utc_now(),
                        reason="session stopped before the run recorded any samples")

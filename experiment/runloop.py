@@ -135,7 +135,8 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                 on_step: Callable[[int], None] | None = None,
                 on_frame: Callable[[int], None] | None = None,
                 loop: str = "process", worker: ControlWorker | None = None,
-                confirm: Callable[[bool], None] | None = None) -> RunOutcome:
+                confirm: Callable[[bool], None] | None = None,
+                stop_reason: Callable[[], str | None] | None = None) -> RunOutcome:
     """Run one tracking run and write its run file.
 
     Parameters
@@ -159,6 +160,10 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
         pickled there with cloudpickle.
     on_frame : callable, optional
         Called with the frame number after every frame (window side; tests).
+    stop_reason : callable, optional
+        Why the session is stopping (``"SIGTERM"``, ``"SIGHUP"``, ...), ``None`` if it is
+        not: a run that a stop request ended is recorded with that reason, not as a
+        window close.
     loop : {"process", "thread", "single-thread"}
         Where the steps of a real-time run run (module docstring).
     worker : experiment.realtime.ControlWorker, optional
@@ -224,6 +229,9 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                           f"run not started: cannot write its journal {jpath}: {exc}",
                           timing=rf.timing_stats(np.zeros(0), fs),
                           io_error={"path": str(jpath), "error": str(exc)})
+    why = stop_reason() if stop_reason is not None else None
+    if why and res.status == "aborted" and res.reason == "window closed":
+        res.reason = f"session stopped ({why})"
     return _finish(spec, req, meta, cols, res, realtime, spin_s, limits, use)
 
 

@@ -26,24 +26,26 @@ Exit codes of :meth:`Session.run` (:class:`hoid.exitcodes.ExitCode`): 0 finished
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 
-from hoid.errors import ParameterError
+from hoid.errors import OutputError, ParameterError, output_error
 from hoid.exitcodes import ExitCode
 from hoid.names import check_id, safe_path
 from hoid.provenance import software
 
 from experiment import runfile as rf
-from experiment.calibrate import calibration_for_session
+from experiment.calibrate import calibration_for_session, load_calibration
 from experiment.config import LocalConfig
 from experiment.inputs import (InputDevice, JoystickInput, KeyboardInput, MouseInput,
                                VirtualInput, prepare_sdl_environment)
 from experiment.manifest_writer import Manifest, SessionExistsError
 from experiment.plan import SessionSpec
 from experiment.recovery import new_manifest, resume_manifest
+from experiment.runfile.lock import SubjectLock
 from experiment.scheduler import next_action
 from experiment.screens import Screens, StopSession, stop_on_sigterm
 from experiment.session_runs import SessionRuns
@@ -181,9 +183,37 @@ class Session(SessionRuns, SessionScreens):
 
     # ================================================================== the session
     def run(self) -> int:
-        """Run (or resume) the session; return the exit code (module docstring)."""
+        """Run (or resume) the session; return the exit code (module docstring).
+
+        The subject folder's lock (:class:`experiment.runfile.lock.SubjectLock`) is held
+        from before the manifest is read or created until the session ends: a second
+        session, resume or ``recover`` of the subject is refused (exit status 6).
+        """
+        lock = self._lock()
+        try:
+            return self._run_locked()
+        finally:
+            lock.release()
+
+    def _lock(self) -> SubjectLock:
+        data_dir = self.opt.data_dir
+        if data_dir.exists() and not data_dir.is_dir():
+            raise OutputError(f"--data-dir {data_dir}: not a folder; allowed: a data folder "
+                              "(created if missing)")
+        try:
+            self.subject_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise output_error(self.subject_dir, exc) from None
+        lock = SubjectLock(self.subject_dir, command="experiment session"
+                           + (" --resume" if self.opt.resume else "")).acquire()
+        if lock.stale_line():
+            self.opt.log(lock.stale_line())
+        return lock
+
+    def _run_locked(self) -> int:
         spec, opt = self.spec, self.opt
-        if not opt.resume and self.manifest_path.exists():
+        created = False
+        if not opt.resume and os.path.lexists(self.manifest_path):
             raise SessionExistsError(
                 f"a session for subject {opt.subject!r} already exists ({self.manifest_path}); "
                 "continue it with --resume, or use another subject id or --data-dir")
@@ -207,9 +237,12 @@ class Session(SessionRuns, SessionScreens):
                     m = resume_manifest(spec, self.manifest_path, input_kind=opt.input_kind,
                                         log=opt.log)
                 else:
+                    if opt.calibration_file is not None:  # refused before session.json exists
+                        load_calibration(opt.calibration_file)
                     m = new_manifest(spec, self.manifest_path, subject=opt.subject,
                                      input_kind=opt.input_kind, seed=opt.seed, fast=opt.fast,
                                      order_row=opt.order_row, extra_plan=self._plan_extra())
+                    created = True
                 calibration_for_session(self.screens, self.device, m, headless=opt.headless,
                                         file=opt.calibration_file)
                 return self._loop(m)
@@ -219,6 +252,11 @@ class Session(SessionRuns, SessionScreens):
                     m.save()
                 opt.log(f"session stopped ({stop.reason}); continue it with --resume")
                 return ExitCode.RESUMABLE
+            except BaseException:
+                # a new session that failed before its first run leaves nothing behind
+                if created and m is not None and not m.runs:
+                    self.manifest_path.unlink(missing_ok=True)
+                raise
             finally:
                 if self._worker is not None:
                     self._worker.close()

@@ -79,7 +79,8 @@ class SessionRuns:
                            priority=opt.config.priority,
                            poll_events=None if self.display is not None else (lambda: []),
                            on_step=opt.on_step, worker=self._worker,
-                           confirm=console.run_confirmation if console is not None else None)
+                           confirm=console.run_confirmation if console is not None else None,
+                           stop_reason=lambda: self.screens.stop_reason)
 
     def _record(self, m: Manifest, idx: int, out: RunOutcome, verdict: dict[str, Any] | None
                 ) -> None:

@@ -92,7 +92,7 @@ def test_recover_leaves_a_folder_in_use_alone(tmp_path, capsys):
         rc, err = _stop(proc)
     assert rc == ExitCode.RESUMABLE, err
     m = json.loads((subj / "session.json").read_text())
-    assert m["state"] == "stopped" and m["events"][-1]["what"] == "stopped"
+    assert m["state"] == "in_progress" and m["events"][-1]["what"] == "stopped"
     assert m["events"][-1].get("reason") == "SIGTERM"
     assert not list(subj.glob(".*.journal.arrows"))  # the run ended cleanly
     run = rf.read_run(subj / m["runs"][-1]["file"])
