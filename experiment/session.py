@@ -189,11 +189,13 @@ class Session(SessionRuns, SessionScreens):
         from before the manifest is read or created until the session ends: a second
         session, resume or ``recover`` of the subject is refused (exit status 6).
         """
+        fresh = not os.path.lexists(self.subject_dir)
         lock = self._lock()
         try:
             return self._run_locked()
         finally:
-            lock.release()
+            # a new subject folder left empty (the session could not start) goes again
+            lock.release(remove_folder=fresh)
 
     def _lock(self) -> SubjectLock:
         data_dir = self.opt.data_dir

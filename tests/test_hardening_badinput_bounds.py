@@ -123,11 +123,22 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
          ["verdict.parquet", "timing_verdict = 'ok'", "JSON object"]),
         ("analysis-phase-changed", A + ["run", run_file("phase.parquet", _phase)], DATA,
          ["phase.parquet", "f_t is not the target forcing"]),
-        # --- F10: a data folder that is a file is an output that cannot be written
+        # --- a bad calibration file: refused before the session exists
+        ("calibration-bad", E + ["session", "--subject", "S01", "--input", "virtual", "--fast",
+                                 "--quiet", "--protocol", "smoke", "--data-dir",
+                                 str(tmp / "dcal"), "--calibration", str(_bad_cal(tmp))], DATA,
+         ["cal.json", "allowed: the JSON that `python -m experiment calibrate --out` writes"]),
+        # --- a data folder that is a file is an output that cannot be written
         ("data-dir-is-a-file", E + ["session", "--subject", "S01", "--input", "virtual",
                                     "--fast", "--quiet", "--protocol", "smoke", "--data-dir",
                                     str(a_file)], IO, [str(a_file), "not a folder"]),
     ]
+
+
+def _bad_cal(tmp: Path) -> Path:
+    p = tmp / "cal.json"
+    p.write_text('{"x": 1}')
+    return p
 
 
 def _cfg(tmp: Path) -> Path:
@@ -161,3 +172,4 @@ def test_bad_input_corpus_bounds(tmp_path):
     # nothing was created by the refused sessions and renders
     assert not (tmp_path / "d").exists() and not (tmp_path / "r.png").exists()
     assert not (tmp_path / "imp").exists()
+    assert not (tmp_path / "dcal" / "S01").exists()  # no session.json, no subject folder

@@ -186,15 +186,24 @@ class SubjectLock:
         return (f"{self.folder}: took over the session lock left by {_describe(self.stale)}, "
                 "which ended without releasing it")
 
-    def release(self) -> None:
-        """Empty the holder record and release the lock (the file stays: removing it
-        would let two processes lock two different files of the same name)."""
+    def release(self, *, remove_folder: bool = False) -> None:
+        """Empty the holder record and release the lock.
+
+        The file stays; with ``remove_folder`` (a folder this holder created and left
+        empty) the lock file and the folder are removed while the lock is still held:
+        whoever opened the old file meanwhile sees in :meth:`acquire` that it is no
+        longer the file of that name and starts again.
+        """
         fd, self._fd = self._fd, None
         if fd is None:
             return
         try:
-            os.ftruncate(fd, 0)
-            os.fsync(fd)
+            if remove_folder and [p.name for p in self.folder.iterdir()] == [LOCK_NAME]:
+                os.unlink(self.path)
+                os.rmdir(self.folder)
+            else:
+                os.ftruncate(fd, 0)
+                os.fsync(fd)
         except OSError:
             pass  # the record is only informational; the OS lock goes with the close
         finally:
