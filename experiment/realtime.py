@@ -267,9 +267,19 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
     _wait_done(proc, state)
     virtual_joystick.sync()  # a stick unplugged at the last step is unplugged here too
     if loop == "process":
-        outcome = res_r.recv() if res_r.poll(5.0) else {
-            "error": f"control process ended with exit code {proc.exitcode} without a result"}
-        if own_worker is not None or "error" in outcome:
+        try:
+            outcome = res_r.recv() if res_r.poll(5.0) else None
+        except (EOFError, OSError):  # its end of the pipe went with it
+            outcome = None
+        if outcome is None:
+            # the control process died mid-run (killed, out of memory): the run ends
+            # here as aborted with the samples it made; the next run gets a new process
+            outcome = {"status": "aborted", "priority": "normal",
+                       "reason": f"the control process ended (exit code {proc.exitcode}) "
+                                 f"after {int(state[rc.K_DONE])} samples; the run is kept "
+                                 "as aborted and repeated"}
+            proc.close()
+        elif own_worker is not None or "error" in outcome:
             proc.close()
     res.n_done = int(state[rc.K_DONE])
     if drain is not None:

@@ -297,7 +297,9 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
     try:
         rf.write_run(req.path, out, meta)
     except (OSError, rf.JournalWriteError) as exc:  # disk full / I/O error at the end: the journal keeps the rows
-        io_error = io_error or {"path": str(req.path), "error": str(exc)}
+        what = (exc.strerror or str(exc)) if type(exc) is not rf.JournalWriteError \
+            and isinstance(exc, OSError) else str(exc)  # the path is given once, as "path"
+        io_error = io_error or {"path": str(req.path), "error": what}
         status = "partial"
         reason = (f"run file {req.path} not written ({exc}); the journal "
                   f"{rf.journal_path(req.path)} keeps what was recorded: run `python -m "

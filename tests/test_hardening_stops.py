@@ -100,15 +100,16 @@ def test_stray_and_fifo_journals_do_not_stop_or_hang_recover(tmp_path, capsys):
     assert not good.exists() and rf.read_run(rf.run_path_of_journal(good)).status == "partial"
 
 
-def test_disk_full_at_the_final_write_then_recover_then_resume(tmp_path, smoke_spec,
-                                                                monkeypatch, capsys):
+def test_disk_full_at_the_final_write_then_recover_then_resume(tmp_path, monkeypatch, capsys):
     """The run file cannot be written (disk full) but the journal holds every sample:
     the session stops (exit 6, one line naming the journal's run once); `recover` files
     the run as complete and the manifest says so; `--resume` does not repeat it."""
     from experiment.__main__ import main
     from hoid.errors import OutputError
 
-    spec = smoke_spec.with_timing(run_in=0.5, measurement=2.0)
+    from experiment.protocol_adapter import load_spec
+
+    spec = load_spec("smoke").with_timing(run_in=0.5, measurement=2.0)
     real = rf.write_run
 
     def full(path, columns, meta):
@@ -120,8 +121,9 @@ def test_disk_full_at_the_final_write_then_recover_then_resume(tmp_path, smoke_s
         Session(spec, opts).run()
     monkeypatch.setattr(rf, "write_run", real)
     subj = tmp_path / "S06"
-    assert str(exc.value).count("S06_SI-td_fam_r001.parquet") == 1, str(exc.value)
-    assert _manifest(subj)["runs"][0]["status"] == "partial"
+    first = _manifest(subj)["runs"][0]
+    assert str(exc.value).count(first["file"]) == 1, str(exc.value)
+    assert first["status"] == "partial" and first["phase"] == "familiarisation"
     capsys.readouterr()
     assert main(["recover", str(tmp_path)]) == ExitCode.OK
     rec = _manifest(subj)["runs"][0]
@@ -131,5 +133,38 @@ def test_disk_full_at_the_final_write_then_recover_then_resume(tmp_path, smoke_s
     assert Session(spec, opts).run() == ExitCode.RESUMABLE
     m = _manifest(subj)
     assert m["runs"][0]["status"] == "complete"
-    fam = [r for r in m["runs"] if r["phase"] == "familiarisation" and r["condition"] == "SI-td"]
+    fam = [r for r in m["runs"] if r["phase"] == "familiarisation"
+           and r["condition"] == first["condition"]]
     assert len(fam) == 1 and len(m["runs"]) == 2  # the recovered run counts: not repeated
+
+
+@pytest.mark.slow
+def test_control_process_killed_mid_run_ends_that_run_as_aborted(tmp_path):
+    import psutil
+
+    subj = tmp_path / "S03"
+    proc = _start(tmp_path, "S03")
+    try:
+        j = _journal(subj, proc)
+        time.sleep(1.0)
+        kids = [c for c in psutil.Process(proc.pid).children()
+                if "resource_tracker" not in " ".join(c.cmdline())]
+        assert len(kids) == 1, [c.cmdline() for c in kids]
+        kids[0].send_signal(signal.SIGKILL)  # the control process, mid-run
+        deadline = time.time() + 120
+        killed = rf.run_path_of_journal(j)
+        while time.time() < deadline and not killed.exists() and proc.poll() is None:
+            time.sleep(0.1)
+        assert killed.exists(), proc.stderr.read() if proc.poll() is not None else "no file"
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(120)
+        err = proc.stderr.read()
+        proc.stderr.close()
+    assert proc.returncode == ExitCode.RESUMABLE, err  # the session went on until stopped
+    run = rf.read_run(killed)
+    assert run.status == "aborted" and "the control process ended" in run.meta["status_reason"]
+    m = _manifest(subj)
+    rec = next(r for r in m["runs"] if r["file"] == killed.name)
+    assert rec["status"] == "aborted" and all(r["status"] != "running" for r in m["runs"])
