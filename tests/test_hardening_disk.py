@@ -158,6 +158,7 @@ def test_session_on_full_disk_stops_with_one_line_and_recovers(small_fs):
     err = _one_line(out)
     assert out.returncode == ExitCode.IO, out.stderr
     assert ".journal.arrows" in err and "No space left" in err
+    assert err.count(".journal.arrows") == 1, err  # the journal named once
     assert not _temp_files(data)
     (small_fs / "filler").unlink()
     out = _cli("-m", "experiment", "recover", str(data))

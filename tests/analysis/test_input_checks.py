@@ -61,6 +61,8 @@ def test_a_copied_subject_folder_is_refused_and_batch_fails_it(subject, tmp_path
     assert not sel.runs and len(sel.errors) == 6
     assert all("the run is of subject 'S01', but it is in folder 'B3'" in m
                for m in _errors(sel).values())
+    (root / "empty").mkdir()   # folders batch does not analyse are named, not passed over
+    (root / ".hidden").mkdir()
     rc = main(["batch", str(root), "--out", str(tmp_path / "out"), "--workers", "1",
                "--no-processes", "--quiet", "--no-report", "--methods", "CLDF_t"])
     out = capsys.readouterr().out
@@ -70,6 +72,8 @@ def test_a_copied_subject_folder_is_refused_and_batch_fails_it(subject, tmp_path
     summary = pd.read_parquet(tmp_path / "out" / "_cohort" / "summary.parquet")
     assert set(summary["subject"]) == {"S01"}  # S01 counted once
     assert "B3" in out and "FAILED" in out
+    assert f"{root / 'empty'}: not analysed: no run files" in out
+    assert f"{root / '.hidden'}: not analysed: a hidden folder" in out
 
 
 def test_a_run_of_another_subject_is_refused(subject):
