@@ -71,13 +71,13 @@ _KINDS = {"index": "int", "width_px": "int", "height_px": "int", "fullscreen": "
           "refresh_hz": "number", "axis": "int", "sign": "int", "gain": "number",
           "dead_zone": "number", "name": "str", "tau": "number", "researcher": "str",
           "spin_s": "number", "priority": "str"}
-#: the range of every numeric key (lowest, highest, unit): far beyond any lab's screen
-#: or device, low enough that a window, a buffer or a wait stays bounded
-RANGES = {"index": (0, 64, ""), "width_px": (1, 16384, "px"), "height_px": (1, 16384, "px"),
-          "screen_width_in": (0, 1000, "inch"), "time_scale_in_per_s": (0, 1000, "inch/s"),
-          "refresh_hz": (0, 1000, "Hz"), "axis": (0, 64, ""), "sign": (-1, 1, ""),
-          "gain": (-1000, 1000, "inch"), "dead_zone": (0, 1, ""), "tau": (0, 60, "s"),
-          "spin_s": (0, 0.1, "s")}
+#: the upper bound of every numeric key (highest magnitude, unit): far beyond any lab's
+#: screen or device, low enough that a window, a buffer or a wait stays bounded (the
+#: lower bounds and the allowed sets are each table's own checks)
+RANGES = {"index": (64, ""), "width_px": (16384, "px"), "height_px": (16384, "px"),
+          "screen_width_in": (1000, "inch"), "time_scale_in_per_s": (1000, "inch/s"),
+          "refresh_hz": (1000, "Hz"), "axis": (64, ""), "gain": (1000, "inch"),
+          "tau": (60, "s"), "spin_s": (0.1, "s")}
 _ALLOWED = {"int": "an integer (e.g. 1920; not 1920.7 or \"1920\")",
             "bool": "true or false (a TOML boolean; not \"no\", \"yes\", 0 or 1)",
             "number": "a finite number (e.g. 20.9)", "str": "a string"}
@@ -94,10 +94,10 @@ def _typed(where: str, key: str, value: Any) -> Any:
     if not ok:
         raise ParameterError(f"{where}: {key}={value!r} is invalid; allowed: {_ALLOWED[kind]}")
     if key in RANGES:
-        lo, hi, unit = RANGES[key]
-        if not lo <= value <= hi:
-            raise ParameterError(f"{where}: {key}={value!r} is out of range; allowed: "
-                                 f"{lo:g} to {hi:g} {unit}".rstrip())
+        hi, unit = RANGES[key]
+        if abs(value) > hi:
+            raise ParameterError(f"{where}: {key}={value!r} is out of range; allowed: at "
+                                 f"most {hi:g} {unit}".rstrip())
     return float(value) if kind == "number" else value
 
 

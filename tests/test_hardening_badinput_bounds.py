@@ -96,7 +96,7 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
         ("batch-not-an-address", A + ["batch", str(V1), "--out", str(tmp / "b3"), "--scheduler",
                                       "not-an-address"], USAGE, ["not an address"]),
         ("config-width-1e5", sess + ["--protocol", "smoke", "--config", str(_cfg(tmp))], USAGE,
-         ["cfg.toml", "width_px=100000", "1 to 16384 px"]),
+         ["cfg.toml", "width_px=100000", "at most 16384 px"]),
         # --- replay
         ("replay-every-0", E + ["replay", str(FULL_RUN), "--render", str(tmp / "r.png"),
                                 "--every", "0"], USAGE, ["--every 0", "0.001 to 3600 s"]),
