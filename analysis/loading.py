@@ -184,7 +184,8 @@ def load_run(path: str | os.PathLike) -> MeasurementRun:
         raise _fault(path, "run metadata condition lacks name")
     sig = {c: run[c] for c in _SIGNAL_COLUMNS}
     # k without gaps, finite samples, e = f_t - x, f_t = declared forcing (as replay checks)
-    check_signals(run.columns, meta, path)
+    check_signals(run.columns, meta, path,
+                  forcing=(meta.get("input") or {}).get("kind") != "imported")
     fs = float(meta["fs"])  # > 0, checked by the reader
     n = len(sig["t"])  # = n_samples, checked by the reader
     dev = np.abs(sig["t"] - np.arange(n) / fs)

@@ -103,15 +103,18 @@ def signal_check(columns: Mapping[str, np.ndarray], meta: Mapping[str, Any], pat
 
 
 def check_signals(columns: Mapping[str, np.ndarray], meta: Mapping[str, Any],
-                  path: str | Path) -> SignalCheck:
+                  path: str | Path, *, forcing: bool = True) -> SignalCheck:
     """:func:`signal_check`, raising :class:`RunFileError` (one line naming the file) when
-    ``e ≠ f_t − x`` or ``f_t`` is not the declared target forcing."""
+    ``e ≠ f_t − x`` or (with ``forcing``) ``f_t`` is not the declared target forcing.
+
+    ``forcing=False`` for recordings imported from other software, whose time origin is
+    their own (their forcing is checked by power, :mod:`analysis.importing`)."""
     res = signal_check(columns, meta, path)
     if res.max_de > res.tol_e:
         raise RunFileError(f"{path}: e is not f_t − x (max deviation {res.max_de:.3g} inch, "
                            f"tolerance {res.tol_e:.3g}); allowed: e = f_t − x (the sign "
                            "convention of docs/run-format.md)")
-    if res.max_df_t > res.tol_f_t:
+    if forcing and res.max_df_t > res.tol_f_t:
         raise RunFileError(f"{path}: f_t is not the target forcing its metadata declare (max "
                            f"deviation {res.max_df_t:.3g} inch, tolerance {res.tol_f_t:.3g}); "
                            "the forcing metadata (phases, amplitudes) or the data were changed")
