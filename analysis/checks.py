@@ -9,9 +9,9 @@ plant.  Before a subject's runs are averaged:
 * no run is used twice: two files with the same data (the data checksum, computed for
   format version 1 files that do not store one) are one run;
 * every run of a condition has the same plant, preview time and sample rate (the value
-  most runs share is the condition's; without a majority every run is refused), and
-  runs of the same target realisation the same forcing (harmonics, amplitudes, phases
-  and the disturbance);
+  most runs share is the condition's; without a majority every run is refused); runs
+  whose forcing differs are analysed apart (:mod:`analysis.grouping`), and forcing
+  metadata changed after the run are refused by the per-file check of ``f_t``;
 * a format version 1 file (written before data checksums) is used but listed as
   unverifiable.
 
@@ -68,16 +68,6 @@ def _plant(r: Any) -> str:
     return json.dumps(r.meta.get("plant"), sort_keys=True)
 
 
-def _forcing(r: Any) -> str:
-    f = r.meta.get("forcing") or {}
-    def part(x: Any) -> Any:
-        if not isinstance(x, dict):
-            return None
-        return {k: x.get(k) for k in ("harmonics", "amplitude", "phase")}
-    return json.dumps({"target": part(f.get("target")), "disturbance": part(f.get("disturbance"))},
-                      sort_keys=True)
-
-
 _SETTINGS: tuple[tuple[str, Callable[[Any], Any]], ...] = (
     ("plant", _plant),
     ("preview time", lambda r: float(r.preview_time)),
@@ -112,16 +102,10 @@ def refuse_inconsistent(condition: str, runs: Sequence[Any]) -> tuple[list[Any],
 
     for label, key in _SETTINGS:
         keep = split(label, key, keep)
-    by_real: dict[Any, list[Any]] = {}
-    for r in keep:
-        real = ((r.meta.get("forcing") or {}).get("target") or {}).get("realisation")
-        by_real.setdefault(json.dumps(real), []).append(r)
-    kept: list[Any] = []
-    for group in by_real.values():
-        kept += split("forcing (harmonics, amplitudes, phases) of its target realisation",
-                      _forcing, group)
-    order = {id(r): i for i, r in enumerate(runs)}
-    return sorted(kept, key=lambda r: order[id(r)]), errors
+    # runs whose forcing differs (another disturbance sign, other amplitudes) are never
+    # averaged together: analysis.grouping.forcing_groups analyses them apart; a forcing
+    # whose metadata were changed no longer matches the run's own f_t (load_run)
+    return keep, errors
 
 
 def _short(v: Any) -> str:
