@@ -175,7 +175,7 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
             tmp, "dur", "duration = 32.0", "duration = 1e12"))], data,
          ["dur.toml", "timing.duration", "3600"]),
         ("measurement-1e12", E + sess + ["--protocol", "smoke", "--measurement", "1e12"],
-         ExitCode.USAGE, ["--measurement 1e+12 s", "longest run allowed, 3600 s"]),
+         ExitCode.USAGE, ["--measurement 1000000000000.0", "0.01 to 3600 s"]),
         ("condition-id-slash", E + sess + ["--protocol", str(_protocol(
             tmp, "cid", 'id = "SI-td"', 'id = "../SI"'))], data,
          ["cid.toml", "conditions[0].id", "'../SI'", "letters, digits"]),
