@@ -48,6 +48,23 @@ def discover_subjects(root: str | os.PathLike) -> list[Path]:
                   and (any(p.glob("*.parquet")) or (p / "session.json").is_file()))
 
 
+def skipped_folders(root: str | os.PathLike) -> list[str]:
+    """One line per folder under ``root`` that :func:`discover_subjects` does not take
+    (hidden, ``_``-prefixed outputs, or without run files and manifest), so none is
+    passed over without a word."""
+    root = Path(root)
+    taken = set(discover_subjects(root))
+    out = []
+    for p in sorted(root.iterdir()):
+        if not p.is_dir() or p in taken or p.name == COHORT_DIR:
+            continue
+        why = ("a hidden folder" if p.name.startswith(".") else
+               "an output folder (starts with _)" if p.name.startswith("_") else
+               "no run files (*.parquet) and no session.json")
+        out.append(f"{p}: not analysed: {why}")
+    return out
+
+
 def input_hash(folder: str | os.PathLike, options: Mapping[str, Any]) -> str:
     """SHA-256 over the subject's inputs (file names and contents) and the options."""
     h = hashlib.sha256()
@@ -169,6 +186,7 @@ class BatchSummary:
 
     def text(self) -> str:
         lines = [f"batch: {len(self.records)} subjects in {self.wall_time:.1f} s on {self.cluster}"]
+        lines += [f"  {n}" for n in self.notes]
         for r in self.records:
             msg = f" — {r['message']}" if r.get("message") else ""
             lines.append(f"  {r['subject']:<12} {r['status']:<9} {r['wall_time']:7.1f} s{msg}")
@@ -187,12 +205,12 @@ class BatchSummary:
 
 
 def _client(scheduler: str | None, n_workers: int, threads: int, processes: bool,
-            dashboard: bool = False):
+            dashboard: bool = False, security: str | os.PathLike | None = None):
     from hoid.parallel import connect
 
     address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
-    if address:
-        return connect(address)[0], None, f"scheduler {address}"
+    if address or security is not None:
+        return connect(address, security=security)[0], None, f"scheduler {address}"
     client, cluster = connect(n_workers=n_workers, threads_per_worker=threads,
                               processes=processes, dashboard=dashboard)
     if dashboard:
@@ -233,7 +251,7 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
               n_workers: int = 2, threads_per_worker: int = 1, processes: bool = True,
               force: bool = False, progress: bool = True, report: bool = True,
               subjects: Sequence[str] | None = None, dashboard: bool = False,
-              **options: Any) -> BatchSummary:
+              security: str | os.PathLike | None = None, **options: Any) -> BatchSummary:
     """Analyse every subject under ``root`` into ``out`` on Dask.
 
     Parameters
@@ -257,6 +275,8 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         Only these subject folders.
     dashboard : bool
         Serve the Dask dashboard of the LocalCluster (loopback only) and print its URL.
+    security : path, optional
+        Security file for a ``tls://`` scheduler (:func:`hoid.parallel.load_security`).
     **options
         Passed to :func:`analysis.subject.analyse_subject` (methods, method_options,
         interpolation, normalise, omega_max_fit, include_incomplete).
@@ -264,6 +284,9 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
     from distributed import as_completed
     from tqdm import tqdm
 
+    from hoid.parallel import check_counts
+
+    check_counts(n_workers, threads_per_worker)  # before any work: a usage mistake
     t0 = time.perf_counter()
     # Workers receive paths, not data: they are made absolute here, and a worker on
     # another machine must see the same folders at the same paths (a shared file system).
@@ -292,7 +315,8 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
     if not todo:
         order = {f.name: i for i, f in enumerate(folders)}
         records.sort(key=lambda r: order.get(r["subject"], len(order)))
-        summary = BatchSummary(records, Path(out), 0.0, "no cluster (all subjects unchanged)")
+        summary = BatchSummary(records, Path(out), 0.0, "no cluster (all subjects unchanged)",
+                               notes=skipped_folders(root))
         cohort = Path(out) / COHORT_DIR
         if (cohort / "status.parquet").is_file() and (not report or (cohort / "report.html").is_file()):
             summary.cohort_dir = cohort   # nothing changed: the cohort outputs stand
@@ -301,7 +325,7 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         summary.wall_time = time.perf_counter() - t0
         return summary
     client, cluster, desc = _client(scheduler, n_workers, threads_per_worker, processes,
-                                    dashboard)
+                                    dashboard, security)
     try:
         futures = [client.submit(analyse_one, str(f), str(out), dict(options), force, report, pure=False,
                                  key=f"analyse-{f.name}-{time.time_ns()}") for f in todo]
@@ -338,7 +362,7 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         close(client, cluster)
     order = {f.name: i for i, f in enumerate(folders)}
     records.sort(key=lambda r: order.get(r["subject"], len(order)))
-    summary = BatchSummary(records, Path(out), 0.0, desc)
+    summary = BatchSummary(records, Path(out), 0.0, desc, notes=skipped_folders(root))
     t1 = time.perf_counter()
     if progress:
         tqdm.write(f"cohort tables{' and report' if report else ''} -> {Path(out) / COHORT_DIR} ...",

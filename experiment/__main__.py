@@ -12,7 +12,9 @@ import json
 import os
 import sys
 from pathlib import Path
+from typing import Callable
 
+from hoid.errors import in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
 
 __all__ = ["main"]
@@ -74,22 +76,25 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--resume", action="store_true", help="continue an interrupted session")
     s.add_argument("--config", help="lab config TOML (display size and index, joystick, console); "
                    "default $MANCTL_EXPERIMENT_CONFIG or ~/.config/manctl/experiment.toml")
-    s.add_argument("--order-row", type=int, metavar="N",
+    s.add_argument("--order-row", type=in_range("--order-row", 1, 10_000, integer=True), metavar="N",
                    help="condition-order row N (1-based, as `latin-square` and `plan` print it) "
                         "instead of the row from the subject id")
     s.add_argument("--calibration", metavar="FILE",
                    help="joystick calibration written by `calibrate --out` (no calibration "
                         "screens)")
-    s.add_argument("--run-in", type=float, metavar="S", help="override the run-in, s")
-    s.add_argument("--measurement", type=float, metavar="S",
+    s.add_argument("--run-in", type=in_range("--run-in", 0, 3600, "s"), metavar="S",
+                   help="override the run-in, s")
+    s.add_argument("--measurement", type=in_range("--measurement", 0.01, 3600, "s"), metavar="S",
                    help="override the measurement time, s (must be one base period of the "
                         "forcing, or analysis refuses the runs)")
     s.add_argument("--allow-unanalysable", action="store_true",
                    help="accept run timing that analysis will refuse (set-up checks, demos); "
                         "recorded in the manifest")
-    s.add_argument("--reconnect-timeout", type=float, metavar="S",
+    s.add_argument("--reconnect-timeout", type=in_range("--reconnect-timeout", 0, 86400, "s"),
+                   metavar="S",
                    help="s to wait for a lost joystick before stopping (default: forever; 0 headless)")
-    s.add_argument("--seed", type=int, help="session seed (virtual operator remnant)")
+    s.add_argument("--seed", type=in_range("--seed", 0, 2**32 - 1, integer=True),
+                   help="session seed (virtual operator remnant)")
     s.add_argument("--lsl", action="store_true",
                    help="publish LSL markers and the control signal (needs manctl[lsl]; "
                    "also [lsl] enabled = true in the lab config)")
@@ -104,9 +109,12 @@ def _parser() -> argparse.ArgumentParser:
              "python -m experiment plan --protocol bentinck2020 --subject S03")
     pl.add_argument("--protocol", required=True, help="protocol name (protocols/) or TOML path")
     pl.add_argument("--subject", required=True, type=_subject_id, help="subject id, e.g. S03")
-    pl.add_argument("--order-row", type=int, metavar="N", help="condition-order row N (1-based)")
-    pl.add_argument("--run-in", type=float, metavar="S", help="override the run-in, s")
-    pl.add_argument("--measurement", type=float, metavar="S", help="override the measurement time, s")
+    pl.add_argument("--order-row", type=in_range("--order-row", 1, 10_000, integer=True),
+                    metavar="N", help="condition-order row N (1-based)")
+    pl.add_argument("--run-in", type=in_range("--run-in", 0, 3600, "s"), metavar="S",
+                    help="override the run-in, s")
+    pl.add_argument("--measurement", type=in_range("--measurement", 0.01, 3600, "s"), metavar="S",
+                    help="override the measurement time, s")
 
     d = _sub(sub, "devices", "list joysticks (name, GUID, axes) and displays (index, size)",
              "python -m experiment devices --json")
@@ -120,7 +128,8 @@ def _parser() -> argparse.ArgumentParser:
 
     ls = _sub(sub, "latin-square", "print a Williams balanced Latin square",
              "python -m experiment latin-square 4 --labels SI-t,SI-td,DI-t,DI-td")
-    ls.add_argument("n", type=int, help="number of conditions")
+    ls.add_argument("n", type=in_range("n", 1, 64, "conditions", integer=True),
+                    help="number of conditions (1 to 64)")
     ls.add_argument("--labels", help="comma-separated condition names")
 
     r = _sub(sub, "replay", "re-simulate a run and check x and e",
@@ -128,7 +137,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("runs", nargs="+", help="run file(s)")
     r.add_argument("--render", help="write a strip image (PNG) or, with --frames, a folder")
     r.add_argument("--frames", action="store_true", help="write single frames instead of a strip")
-    r.add_argument("--every", type=float, default=1.0, help="s between rendered frames (default: 1)")
+    r.add_argument("--every", type=in_range("--every", 1e-3, 3600, "s"), default=1.0,
+                   help="s between rendered frames (default: 1)")
     r.add_argument("--json", action="store_true", help="print JSON instead of text")
 
     rc = _sub(sub, "recover", "turn leftover crash journals into run files and remove temporary "
@@ -174,6 +184,27 @@ def _spec(a):
     return spec
 
 
+class _StdoutLog:
+    """The session's lines on stdout.  When the reader of stdout goes away (``… | head``)
+    the session is asked to stop, resumable (exit status 4, ``stopped`` in the manifest),
+    rather than going on unseen or ending as if it had finished."""
+
+    def __init__(self) -> None:
+        self.on_closed: Callable[[str], None] | None = None
+
+    def __call__(self, line: str) -> None:
+        try:
+            print(line, flush=True)
+        except (BrokenPipeError, ValueError):  # ValueError: stdout itself was closed
+            try:  # later lines (and the interpreter's last flush) go nowhere
+                devnull = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(devnull, sys.stdout.fileno())
+            except (OSError, ValueError):
+                pass
+            if self.on_closed is not None:
+                self.on_closed("stdout closed")
+
+
 def _session(a) -> int:
     from hoid.errors import ParameterError, ProtocolError
 
@@ -196,16 +227,19 @@ def _session(a) -> int:
               f"{cfg.display.screen_width_in:g} inch wide); give --config FILE or set "
               "$MANCTL_EXPERIMENT_CONFIG with [display] width_px, height_px, screen_width_in "
               "(docs/experiment.md)", file=sys.stderr, flush=True)
+    out = _StdoutLog()
     try:
         opts = SessionOptions(Path(a.data_dir), a.subject, input_kind=a.input,
                               headless=a.headless, fast=a.fast, resume=a.resume, config=cfg,
                               seed=a.seed, reconnect_timeout=a.reconnect_timeout,
                               order_row=a.order_row, calibration_file=a.calibration, lsl=a.lsl,
-                              log=(lambda s: None) if a.quiet else (lambda s: print(s, flush=True)),
+                              log=(lambda s: None) if a.quiet else out,
                               preflight=not a.skip_preflight, live=not a.quiet)
     except ParameterError as exc:
         raise _Usage(str(exc)) from None
-    return Session(spec, opts).run()
+    session = Session(spec, opts)
+    out.on_closed = session.screens.request_stop
+    return session.run()
 
 
 def _plan(a) -> int:
@@ -306,37 +340,37 @@ def _replay(a) -> int:
 def _recover(a) -> int:
     from experiment import runfile as rf
     from experiment.manifest_writer import MANIFEST_NAME, Manifest
+    from experiment.recovery import recovered_into
     from hoid.errors import error_line, exit_status
 
     d = Path(a.dir)
-    for p in rf.clean_temp_files(d):
-        print(f"removed temporary file: {p}")
-    results = rf.recover_all(d)
-    if not results:
+    problems: list[BaseException] = []
+
+    def in_step(folder: Path, done: list) -> None:
+        # under the folder's lock: the manifest follows its recovered runs (as resume does)
+        man = folder / MANIFEST_NAME
+        got = [r.run_path for r in done if r.error is None and r.what != "empty"]
+        if not got or not man.is_file():
+            return
+        try:
+            m = Manifest.load(man)
+            if recovered_into(m, got):
+                m.save()
+        except (rf.RunFileError, OSError) as exc:
+            print(f"failed: {error_line(exc)}", file=sys.stderr)
+            problems.append(exc)
+
+    # each folder while holding its session lock: one a session uses is left alone
+    results = rf.recover_all(d, clean=True, on_folder=in_step)
+    if not [r for r in results if r.what != "removed"]:
         print(f"no journals under {d}")
     status = ExitCode.OK
     for r in results:
         print(r.line(), file=sys.stderr if r.error else sys.stdout)
         if r.error is not None:
             status = max(status, exit_status(r.error))
-            continue
-        man = r.run_path.parent / MANIFEST_NAME
-        if not man.exists():
-            continue
-        try:  # keep the manifest in step (resume would do the same)
-            m = Manifest.load(man)
-            for rec in m.runs:
-                if rec["file"] == r.run_path.name and rec["status"] == "running":
-                    meta = rf.read_meta(r.run_path)
-                    extra = meta.get("extra") or {}
-                    rec.update(status=meta["status"], n_samples=meta["n_samples"],
-                               reason=meta["status_reason"], var_e=extra.get("var_e"),
-                               var_u=extra.get("var_u"), ended_utc=meta.get("ended_utc"))
-                    m.event("recovered", file=r.run_path.name)
-                    m.save()
-        except (rf.RunFileError, OSError) as exc:
-            print(f"failed: {error_line(exc)}", file=sys.stderr)
-            status = max(status, exit_status(exc))
+    for exc in problems:
+        status = max(status, exit_status(exc))
     return status
 
 

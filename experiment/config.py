@@ -63,12 +63,12 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Mapping
 
 from hoid.errors import DataError, ParameterError
+from hoid.tomlfile import read_toml
 
 __all__ = ["DisplayConfig", "JoystickConfig", "KeyboardConfig", "MouseConfig", "ConsoleConfig",
            "LslConfig", "LocalConfig", "load_config", "ConfigError", "CONSOLES"]
@@ -83,6 +83,13 @@ _KINDS = {"index": "int", "width_px": "int", "height_px": "int", "fullscreen": "
           "dead_zone": "number", "name": "str", "tau": "number", "researcher": "str",
           "spin_s": "number", "priority": "str", "enabled": "bool", "prefix": "str",
           "record": "list", "wait_s": "number", "max_repeats": "int"}
+#: the upper bound of every numeric key (highest magnitude, unit): far beyond any lab's
+#: screen or device, low enough that a window, a buffer or a wait stays bounded (the
+#: lower bounds and the allowed sets are each table's own checks)
+RANGES = {"index": (64, ""), "width_px": (16384, "px"), "height_px": (16384, "px"),
+          "screen_width_in": (1000, "inch"), "time_scale_in_per_s": (1000, "inch/s"),
+          "refresh_hz": (1000, "Hz"), "axis": (64, ""), "gain": (1000, "inch"),
+          "tau": (60, "s"), "spin_s": (0.1, "s")}
 _ALLOWED = {"int": "an integer (e.g. 1920; not 1920.7 or \"1920\")",
             "bool": "true or false (a TOML boolean; not \"no\", \"yes\", 0 or 1)",
             "number": "a finite number (e.g. 20.9)", "str": "a string",
@@ -100,6 +107,11 @@ def _typed(where: str, key: str, value: Any) -> Any:
           "list": isinstance(value, list) and all(isinstance(v, str) for v in value)}[kind]
     if not ok:
         raise ParameterError(f"{where}: {key}={value!r} is invalid; allowed: {_ALLOWED[kind]}")
+    if key in RANGES:
+        hi, unit = RANGES[key]
+        if abs(value) > hi:
+            raise ParameterError(f"{where}: {key}={value!r} is out of range; allowed: at "
+                                 f"most {hi:g} {unit}".rstrip())
     return float(value) if kind == "number" else value
 
 
@@ -281,10 +293,7 @@ def _load_config(path: str | os.PathLike | None,
         p = Path(path)
         if not p.is_file():
             raise ParameterError(f"config file {p} does not exist")
-        try:
-            data = tomllib.loads(p.read_text())
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ParameterError(f"config file {p}: not valid TOML: {exc}") from None
+        data, _ = read_toml(p, what="config file", error=ParameterError)
         source = str(p)
     file = source or "config"
     unknown = [k for k in data if k not in _TABLES]

@@ -139,7 +139,8 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                 on_frame: Callable[[int], None] | None = None,
                 loop: str = "process", worker: ControlWorker | None = None,
                 confirm: Callable[[bool], None] | None = None,
-                on_progress: Callable[[int, np.ndarray], None] | None = None) -> RunOutcome:
+                on_progress: Callable[[int, np.ndarray], None] | None = None,
+                stop_reason: Callable[[], str | None] | None = None) -> RunOutcome:
     """Run one tracking run and write its run file.
 
     Parameters
@@ -163,6 +164,10 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
         pickled there with cloudpickle.
     on_frame : callable, optional
         Called with the frame number after every frame (window side; tests).
+    stop_reason : callable, optional
+        Why the session is stopping (``"SIGTERM"``, ``"SIGHUP"``, ...), ``None`` if it is
+        not: a run that a stop request ended is recorded with that reason, not as a
+        window close.
     loop : {"process", "thread", "single-thread"}
         Where the steps of a real-time run run (module docstring).
     worker : experiment.realtime.ControlWorker, optional
@@ -232,6 +237,9 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                           f"run not started: cannot write its journal {jpath}: {exc}",
                           timing=rf.timing_stats(np.zeros(0), fs),
                           io_error={"path": str(jpath), "error": str(exc)})
+    why = stop_reason() if stop_reason is not None else None
+    if why and res.status == "aborted" and res.reason == "window closed":
+        res.reason = f"session stopped ({why})"
     return _finish(spec, req, meta, cols, res, realtime, spin_s, limits, use)
 
 
@@ -315,7 +323,9 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
     try:
         rf.write_run(req.path, out, meta)
     except (OSError, rf.JournalWriteError) as exc:  # disk full / I/O error at the end: the journal keeps the rows
-        io_error = io_error or {"path": str(req.path), "error": str(exc)}
+        what = (exc.strerror or str(exc)) if type(exc) is not rf.JournalWriteError \
+            and isinstance(exc, OSError) else str(exc)  # the path is given once, as "path"
+        io_error = io_error or {"path": str(req.path), "error": what}
         status = "partial"
         reason = (f"run file {req.path} not written ({exc}); the journal "
                   f"{rf.journal_path(req.path)} keeps what was recorded: run `python -m "

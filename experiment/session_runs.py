@@ -92,7 +92,8 @@ class SessionRuns:
                                poll_events=None if self.display is not None else (lambda: []),
                                on_step=opt.on_step, worker=self._worker,
                                confirm=console.run_confirmation if console is not None else None,
-                               on_progress=live.update if live is not None else None)
+                               on_progress=live.update if live is not None else None,
+                               stop_reason=lambda: self.screens.stop_reason)
         finally:
             if live is not None and live.close():
                 self.opt.log.write(f"run {idx:3d} live: {live.text}")

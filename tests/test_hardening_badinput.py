@@ -165,8 +165,8 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
                                        "--scheduler", "tcp://127.0.0.1:9"], data,
          ["--scheduler 'tcp://127.0.0.1:9'", "no Dask scheduler reachable"]),
         ("scheduler-not-address", A + ["batch", str(V1), "--out", str(tmp / "o4"),
-                                       "--scheduler", "tcp://:x"], data,
-         ["--scheduler 'tcp://:x' is not an address", "tcp://HOST:PORT"]),
+                                       "--scheduler", "tcp://:x"], ExitCode.USAGE,
+         ["--scheduler 'tcp://:x' is not an address", "tls://HOST:PORT"]),
         # --- experiment session: protocol values, ids, resume
         ("gain-abc", E + sess + ["--protocol", str(_protocol(
             tmp, "gain", "gain = 1.5", 'gain = "abc"'))], data,
@@ -175,7 +175,7 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
             tmp, "dur", "duration = 32.0", "duration = 1e12"))], data,
          ["dur.toml", "timing.duration", "3600"]),
         ("measurement-1e12", E + sess + ["--protocol", "smoke", "--measurement", "1e12"],
-         ExitCode.USAGE, ["--measurement 1e+12 s", "longest run allowed, 3600 s"]),
+         ExitCode.USAGE, ["--measurement 1000000000000.0", "0.01 to 3600 s"]),
         ("condition-id-slash", E + sess + ["--protocol", str(_protocol(
             tmp, "cid", 'id = "SI-td"', 'id = "../SI"'))], data,
          ["cid.toml", "conditions[0].id", "'../SI'", "letters, digits"]),

@@ -170,7 +170,7 @@ _NUMBERS = {"fs": "> 0", "run_in": ">= 0", "measurement": ">= 0", "duration": ">
             "preview_time": ">= 0"}
 _INTS = {"n_samples": 0, "run_index": 0, "condition_run_index": 0}
 _OBJECTS = ("protocol", "condition", "plant", "forcing", "input", "display", "software",
-            "timing", "extra")
+            "timing", "timing_verdict", "extra")
 _STRINGS = ("session", "status_reason", "display_mode", "started_utc", "ended_utc")
 
 
@@ -357,6 +357,8 @@ def run_path_of_journal(journal: Any) -> Path:
     """Run file that a journal belongs to."""
     p = Path(journal)
     name = p.name
-    if not (name.startswith(".") and name.endswith(JOURNAL_SUFFIX)):
-        raise RunFileError(f"{p} is not a journal (.<run>.parquet{JOURNAL_SUFFIX})")
-    return p.with_name(name[1:-len(JOURNAL_SUFFIX)])
+    run = name[1:-len(JOURNAL_SUFFIX)] if name.endswith(JOURNAL_SUFFIX) else ""
+    if not (name.startswith(".") and run.endswith(".parquet") and len(run) > len(".parquet")):
+        raise RunFileError(f"{p} is not a journal of a run; allowed: .<run>.parquet"
+                           f"{JOURNAL_SUFFIX} (it is left in place)")
+    return p.with_name(run)
