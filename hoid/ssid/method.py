@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
 
 import numpy as np
 
@@ -61,7 +61,8 @@ def identify_arrays(omega, H, plant, *, pool: CandidatePool | None = None,
                     dtype: str = "float64", k_best: int = 10, parallel: bool = True,
                     progress: bool | None = None, client=None, n_partitions: int | None = None,
                     chunk: int | None = None, preview_time: float | None = None,
-                    algorithm: str = "bound-first") -> IdentificationResult:
+                    algorithm: str = "bound-first",
+                    pool_window: Mapping[str, Mapping[str, Any]] | None = None) -> IdentificationResult:
     """SSID on raw arrays: ``H`` = X/F_t (complex) at ``omega`` (rad/s) for ``plant``.
 
     See :func:`ssid` for the options.  ``preview_time`` (s) caps the default pool's τ_f
@@ -82,6 +83,8 @@ def identify_arrays(omega, H, plant, *, pool: CandidatePool | None = None,
     if pool.plant_kind != kind:
         raise ParameterError(f"pool is for plant kind {pool.plant_kind!r} but the data's plant "
                              f"is {kind!r}")
+    if pool_window and kind in pool_window:  # Paper I Sec. V-B: narrowed limits, same grid
+        pool = pool.within(pool_window[kind])
     if not (math.isfinite(phase_margin_deg) and 0 <= phase_margin_deg < 180):
         raise ParameterError(f"phase_margin_deg={phase_margin_deg!r} must be in [0, 180)")
     kw = dict(phase_margin=math.radians(phase_margin_deg), alpha_pos=alpha_positive,
@@ -102,7 +105,8 @@ def ssid(data, *, pool: CandidatePool | None = None, density: int | None = None,
          display: Literal["preview", "pursuit"] | None = None, phase_margin_deg: float = 0.0,
          alpha_positive: bool = False, dtype: str = "float64", k_best: int = 10,
          parallel: bool = True, progress: bool | None = None, client=None,
-         n_partitions: int | None = None, algorithm: str = "bound-first") -> IdentificationResult:
+         n_partitions: int | None = None, algorithm: str = "bound-first",
+         pool_window: Mapping[str, Mapping[str, Any]] | None = None) -> IdentificationResult:
     """Subsystem identification of the preview model (Paper I Sec. III).
 
     Parameters
@@ -136,6 +140,10 @@ def ssid(data, *, pool: CandidatePool | None = None, density: int | None = None,
         Number of Dask tasks (default: 4 per worker thread).
     algorithm : {"bound-first", "baseline"}
         Pool search (:data:`hoid.ssid.search.ALGORITHMS`; same answer).
+    pool_window : mapping plant kind -> {name: (min, max)}, optional
+        For data of that plant kind, search only the pool's grid values inside the
+        window (:meth:`CandidatePool.within`; e.g. ``{"DI": {"K_e": (0.12, 0.51)}}``,
+        Paper I Sec. V-B); other plant kinds are unaffected.
 
     Returns
     -------
@@ -157,7 +165,7 @@ def ssid(data, *, pool: CandidatePool | None = None, density: int | None = None,
                           alpha_positive=alpha_positive, dtype=dtype, k_best=k_best,
                           parallel=parallel, progress=progress, client=client,
                           n_partitions=n_partitions, preview_time=float(getattr(data, "preview_time", 0.0)),
-                          algorithm=algorithm)
+                          algorithm=algorithm, pool_window=pool_window)
     res = dataclasses.replace(res, vaf=_vaf(data, res, display))
     return _with_uncertainty(data, res, display)
 

@@ -203,6 +203,33 @@ class CandidatePool:
             g[k] = np.atleast_1d(g[k][ix])
         return CandidatePool(self.plant_kind, self.display, g)
 
+    def within(self, window: Mapping[str, tuple[float, float]]) -> "CandidatePool":
+        """The sub-pool of the grid values inside ``window`` (name -> (min, max), inclusive).
+
+        The grid points themselves are kept (the step of each grid stays that of its
+        Eq. 21 grid over the full limits), so a value of the full grid inside the window
+        is a value of the sub-pool.  Paper I Sec. V-B narrows the DI K_e and τ_f limits
+        this way above d_CP = 5 to cut the computation time.
+        """
+        index = {}
+        for k, lim in window.items():
+            if k not in self.grids:
+                raise ParameterError(f"pool window: {k!r} is not a pool parameter ({', '.join(self.grids)})")
+            try:
+                lo, hi = (float(v) for v in lim)
+            except (TypeError, ValueError):
+                raise ParameterError(f"pool window {k!r}: {lim!r} must be (min, max)") from None
+            if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+                raise ParameterError(f"pool window {k!r}: ({lo!r}, {hi!r}) must be finite with min <= max")
+            g = self.grids[k]
+            tol = 1e-9 * max(1.0, abs(hi))  # grid values computed by Eq. 21 carry rounding
+            keep = np.flatnonzero((g >= lo - tol) & (g <= hi + tol))
+            if keep.size == 0:
+                raise ParameterError(f"pool window {k!r} = ({lo:g}, {hi:g}) holds no value of the "
+                                     f"grid {g[0]:g}..{g[-1]:g} ({g.size} values)")
+            index[k] = keep
+        return self.subset(**index)
+
     # ---------------------------------------------------------------- properties
     @property
     def names(self) -> tuple[str, ...]:

@@ -7,6 +7,8 @@ Examples::
     python -m hoid study paper1 --densities 1,2,3,4,5 --out studies/paper1
     python -m hoid study umethods --scheduler tcp://10.0.0.5:8786 --out studies/umethods
 
+By default a study runs at the settings of the experiment protocol bentinck2020
+(forcing set, output-equivalent disturbance, timing, plant gains, remnant lag).
 Re-running the same command resumes (finished tasks are skipped).  ``--report-only``
 rebuilds tables and figures from the task files without computing.
 """
@@ -19,6 +21,7 @@ from pathlib import Path
 
 from hoid.errors import HoidError, ParameterError, cli_main
 from hoid.exitcodes import epilog, ExitCode
+from hoid.studies.spec import DEFAULT_PROTOCOL, INTERPOLATIONS
 
 __all__ = ["main", "build_parser"]
 
@@ -40,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter,
                                  epilog=epilog("python -m hoid study paper2 --out studies/paper2",
                                                "python -m hoid study paper1 --realisations 10 --workers 2",
-                                               "python -m hoid study paper2 --protocol bentinck2020 --quick"))
+                                               "python -m hoid study paper2 --disturbance-scaling plant_input --quick",
+                                               "python -m hoid study paper2 --interpolation polar --quick"))
     ap.add_argument("study", choices=("paper2", "paper1", "umethods", "forcing"),
                     help="forcing: the key paper2 cells for every forcing set x disturbance scaling")
     ap.add_argument("--quick", action="store_true", help="small version for tests and CI")
@@ -64,12 +68,24 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--starts", type=int, help="Nelder-Mead random starts (default: the method's, quick 20)")
     ap.add_argument("--di-gain", type=float, default=None,
                     help="DI plant gain K of K/s^2 (default: the protocol's, else 5; papers print 1.5); given, it overrides the protocol")
-    ap.add_argument("--protocol", metavar="NAME|PATH",
+    ap.add_argument("--protocol", metavar="NAME|PATH|none", default=DEFAULT_PROTOCOL,
                     help="take plants, preview, operator parameters, remnant lag, forcing set, disturbance "
-                         "scaling and timing from this experiment protocol (e.g. bentinck2020)")
-    ap.add_argument("--forcing", metavar="SET", help="forcing set (shipped name; default the protocol's or bentinck2020)")
+                         "scaling and timing from this experiment protocol (default %(default)s: the "
+                         "experiment's settings, output-equivalent disturbance; paper1 keeps the Paper I "
+                         "Table III parameters); 'none': the reference tables, disturbance at the plant input")
+    ap.add_argument("--forcing", metavar="SET", help="forcing set (shipped name; default the protocol's)")
     ap.add_argument("--disturbance-scaling", choices=("plant_input", "output_equivalent"),
-                    help="what the disturbance multisine means (default the protocol's or plant_input)")
+                    help="what the disturbance multisine means (default the protocol's: output_equivalent "
+                         "in bentinck2020; plant_input is the sensitivity case)")
+    ap.add_argument("--interpolation", choices=INTERPOLATIONS, default="linear",
+                    help="OLDF and DF-spread interpolation of the other forcing set's coefficients in the "
+                         "multi-loop FC method (default %(default)s)")
+    ap.add_argument("--raw-interpolation", action="store_true",
+                    help="interpolate the raw Fourier coefficients, as Prelim. Eqs. 2.1-2.4 print them, "
+                         "instead of the coefficients divided by their own forcing coefficient (the default)")
+    ap.add_argument("--di-limits", choices=("narrowed", "full"), default="narrowed",
+                    help="paper1: narrow the DI K_e and tau_f limits above d_CP = 5 as Paper I Sec. V-B "
+                         "does (default %(default)s; window: App. Table 1.1 DI ranges) or keep the full limits")
     ap.add_argument("--remnant", choices=("noise_ratio", "fixed_gain", "shared_gain"), default="noise_ratio",
                     help="remnant level: K_r tuned per run to the noise ratio (default), one expected K_r "
                          "per cell and data kind, or one K_r for target-only and target+disturbance data")
@@ -101,7 +117,8 @@ def _main(argv: list[str] | None) -> int:
                        nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
                        n_targets=args.n_targets, polish=args.polish, protocol=args.protocol,
                        forcing=args.forcing, disturbance_scaling=args.disturbance_scaling,
-                       remnant=args.remnant)
+                       remnant=args.remnant, interpolation=args.interpolation,
+                       normalise=not args.raw_interpolation, di_limits=args.di_limits)
     have = set(available_methods())
     missing = sorted({v.method for v in spec.variants} - have)
     if missing and not args.report_only:
@@ -143,7 +160,8 @@ def _forcing_main(args, argv) -> int:
     kw = dict(quick=args.quick, seed=args.seed, realisations=args.realisations, plants=args.plants,
               methods=args.methods, ssid_density=args.ssid_density,
               nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
-              n_targets=args.n_targets, remnant=args.remnant)
+              n_targets=args.n_targets, remnant=args.remnant, protocol=args.protocol,
+              interpolation=args.interpolation, normalise=not args.raw_interpolation)
     if args.noise_ratios is not None:
         kw["noise_ratios"] = args.noise_ratios
     specs = forcing_specs(forcing_sets=[args.forcing] if args.forcing else None or

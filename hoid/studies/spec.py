@@ -56,6 +56,10 @@ __all__ = [
     "STUDIES",
     "DISTURBANCE_SCALINGS",
     "REMNANT_MODES",
+    "DEFAULT_PROTOCOL",
+    "INTERPOLATIONS",
+    "PAPER1_NARROW_AFTER",
+    "paper1_di_window",
 ]
 
 NOISE_RATIOS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75)
@@ -71,6 +75,33 @@ DF_SPREAD = "DF_spread"
 STUDIES: tuple[str, ...] = ("paper2", "paper1", "umethods")
 DISTURBANCE_SCALINGS: tuple[str, ...] = ("plant_input", "output_equivalent")
 REMNANT_MODES: tuple[str, ...] = ("noise_ratio", "fixed_gain", "shared_gain")
+#: the experiment whose settings the studies take by default (protocols/bentinck2020.toml:
+#: forcing set, output-equivalent disturbance, timing, plant gains, remnant lag)
+DEFAULT_PROTOCOL = "bentinck2020"
+#: OLDF / DF-spread coefficient interpolation (:func:`hoid.frequency.multiloop.multiloop_fc`)
+INTERPOLATIONS: tuple[str, ...] = ("linear", "polar")
+#: Paper I Sec. V-B: "for DI dynamics ... the limits for K_e and tau_f are adjusted
+#: after d_CP = 5" (to cut the computation time; the lower-density optima did not lie in
+#: the parts left out).  The new limits appear only in the (missing) Figs. 7-8.
+PAPER1_NARROW_AFTER = 5
+
+
+def paper1_di_window() -> dict[str, tuple[float, float]]:
+    """The DI K_e and τ_f window of ``paper1`` above d_CP = :data:`PAPER1_NARROW_AFTER`.
+
+    Paper I Sec. V-B narrows these two limits for DI after d_CP = 5 but prints the new
+    limits only in its Figs. 7-8, which the text lacks.  This suite takes the DI ranges
+    of the earlier experiments' fits that the pool limits were chosen from (App. Table
+    1.1, combined DI column: K_e* 0.12-0.51, τ_f 0.37-1.93 s; ``app_table1_3`` in
+    ``data/reference``).  The grid of each density is kept (its step stays that of the
+    Paper I Eq. 21 grid over the full limits); only the entries outside the window are
+    left out, so the pool shrinks and a lower-density optimum inside the window stays
+    reachable.
+    """
+    from hoid.reference import limits
+
+    lim = limits("app_table1_3", "combined_DI")
+    return {k: (float(lim[k][0]), float(lim[k][1])) for k in ("K_e", "tau_f")}
 
 
 def _crc(text: str) -> int:
@@ -177,6 +208,11 @@ class StudySpec:
     remnant: str = "noise_ratio"
     protocol: str = ""           # protocol the cells came from ("" = reference tables)
     protocol_hash: str = ""      # its content hash (SHA-256)
+    #: OLDF's and the DF spread's coefficient interpolation (:data:`INTERPOLATIONS`) and
+    #: whether the coefficients are divided by their own forcing coefficient before it
+    #: (True, the default) or interpolated raw as Prelim. Eqs. 2.1-2.4 print them
+    interpolation: str = "linear"
+    normalise: bool = True
 
     def n_realisations(self, cell: Cell) -> int:
         return 1 if cell.noise_ratio == 0 else int(self.realisations)
@@ -204,7 +240,8 @@ class StudySpec:
         # original defaults, so the fingerprints of studies made before they existed
         # stay valid for resume
         for k, default in (("disturbance_scaling", "plant_input"), ("remnant", "noise_ratio"),
-                           ("protocol", ""), ("protocol_hash", "")):
+                           ("protocol", ""), ("protocol_hash", ""), ("interpolation", "linear"),
+                           ("normalise", True)):
             if self.protocol or getattr(self, k) != default:
                 d[k] = getattr(self, k)
         return d
@@ -244,9 +281,11 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
                 methods: Sequence[str] | None = None, densities: Sequence[int] | None = None,
                 ssid_density: int = PAPER2_SSID_DENSITY, ssid_options: Mapping[str, Any] | None = None,
                 nm_options: Mapping[str, Any] | None = None, di_gain: float | None = None,
-                n_targets: int | None = None, polish: bool = False, protocol: str | None = None,
+                n_targets: int | None = None, polish: bool = False,
+                protocol: str | None = DEFAULT_PROTOCOL,
                 forcing: str | None = None, disturbance_scaling: str | None = None,
-                remnant: str = "noise_ratio") -> StudySpec:
+                remnant: str = "noise_ratio", interpolation: str = "linear", normalise: bool = True,
+                di_limits: str = "narrowed") -> StudySpec:
     """The specification of ``paper2``, ``paper1`` or ``umethods``.
 
     Parameters
@@ -282,20 +321,42 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
     n_targets : int, optional
         Target realisations (runs) per realisation, default 5 (quick 2).
     protocol : str, optional
-        An experiment protocol (name or path, :func:`hoid.protocol.load_protocol`): the
-        cells take plant gains, preview time, operator parameters and remnant lag from
-        its target-and-disturbance condition of each plant, the study its forcing set,
-        disturbance scaling, sample rate and run-in.  ``forcing``,
-        ``disturbance_scaling`` and ``di_gain``, when given, override it; every setting
-        is in the fingerprint and in each result row.
+        An experiment protocol (name or path, :func:`hoid.protocol.load_protocol`);
+        default :data:`DEFAULT_PROTOCOL`, the experiment of the thesis.  The cells take
+        plant gains, preview time, operator parameters and remnant lag from its
+        target-and-disturbance condition of each plant, the study its forcing set,
+        disturbance scaling (``output_equivalent`` in bentinck2020), sample rate and
+        run-in.  ``paper1`` keeps the operator parameters of Paper I Table III (they
+        differ from the protocol's Paper II Table II only in the DI τ_f, 0.95 s against
+        1.05 s).  ``forcing``, ``disturbance_scaling`` and ``di_gain``, when given,
+        override it; every setting is in the fingerprint and in each result row.
+        ``None``, ``""`` or ``"none"``: no protocol, the reference tables with the
+        forcing set bentinck2020 and the disturbance added at the plant input.
     forcing, disturbance_scaling : str, optional
         Forcing set (shipped name) and disturbance reading (:data:`DISTURBANCE_SCALINGS`);
-        default the protocol's, else "bentinck2020" and "plant_input".
+        default the protocol's.  ``disturbance_scaling="plant_input"`` is the
+        sensitivity case (the multisine added at the plant input as it is).
     remnant : {"noise_ratio", "fixed_gain", "shared_gain"}
         Remnant level (see :class:`StudySpec`).
+    interpolation : {"linear", "polar"}
+        OLDF's and the DF spread's interpolation of the other forcing set's coefficients
+        (:func:`hoid.frequency.multiloop.multiloop_fc`).
+    normalise : bool
+        True (default): the coefficients are divided by their own forcing coefficient
+        before they are interpolated (smooth ratios instead of coefficients that carry
+        each sine's random phase); False: the raw coefficients, as Prelim. Eqs. 2.1-2.4
+        print them.
+    di_limits : {"narrowed", "full"}
+        paper1: "narrowed" (default) leaves the DI pool entries outside
+        :func:`paper1_di_window` out above d_CP = :data:`PAPER1_NARROW_AFTER`, as Paper I
+        Sec. V-B does; "full" searches the whole Paper I Table IV limits at every density.
     """
     check_option("study", name, STUDIES)
     check_option("remnant", remnant, REMNANT_MODES)
+    check_option("interpolation", interpolation, INTERPOLATIONS)
+    check_option("di_limits", di_limits, ("narrowed", "full"))
+    if protocol is not None and str(protocol).strip().lower() in ("", "none"):
+        protocol = None
     if disturbance_scaling is not None:
         check_option("disturbance_scaling", disturbance_scaling, DISTURBANCE_SCALINGS)
     gains = dict(PLANT_GAIN, DI=PLANT_GAIN["DI"] if di_gain is None else float(di_gain))
@@ -319,16 +380,30 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         for d in dens:
             if isinstance(d, bool) or int(d) != d or d < 1:
                 raise ParameterError(f"density d_CP={d!r} must be an integer >= 1")
-        variants = tuple(MethodVariant(f"SSID_d{int(d):02d}", "SSID", dict(ssid, density=int(d))) for d in dens)
+        window = {"DI": {k: list(v) for k, v in paper1_di_window().items()}}
+
+        def p1_options(d: int) -> dict[str, Any]:
+            o = dict(ssid, density=int(d))
+            if di_limits == "narrowed" and int(d) > PAPER1_NARROW_AFTER:
+                o["pool_window"] = window  # applies to DI data only (keyed by plant kind)
+            return o
+
+        variants = tuple(MethodVariant(f"SSID_d{int(d):02d}", "SSID", p1_options(d)) for d in dens)
         table, df = "paper1_table3", False
     else:
         names = tuple(methods) if methods is not None else (PAPER2_METHODS if name == "paper2" else UMETHODS)
         from hoid.identify.registry import get_method
 
         def options(m: str) -> dict[str, Any]:  # by family: SSID's pool, the NM starts
-            if get_method(m).family == "ssid":
+            meth = get_method(m)
+            if meth.family == "ssid":
                 return dict(ssid, density=int(1 if quick else ssid_density))
-            return dict(nm)
+            o = dict(nm)
+            if meth.accepts("interpolation"):  # used by OLDF: the multi-loop FC describing functions
+                o["interpolation"] = interpolation
+                if not normalise:
+                    o["normalise"] = False
+            return o
 
         variants = tuple(MethodVariant(m, m, options(m)) for m in names)
         if polish:
@@ -340,7 +415,8 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         raise ParameterError(f"methods {labels} contain duplicates")
     setup: dict[str, Any] = {"forcing": "bentinck2020", "disturbance_scaling": "plant_input"}
     if protocol:
-        cells, setup = _protocol_cells(protocol, plants, ratios, None if di_gain is None else gains["DI"])
+        cells, setup = _protocol_cells(protocol, plants, ratios, None if di_gain is None else gains["DI"],
+                                       params_table=table if name == "paper1" else None)
     else:
         cells = _cells(table, plants, ratios, gains)
     if forcing is not None:
@@ -349,13 +425,17 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         setup["disturbance_scaling"] = disturbance_scaling
     return StudySpec(name=name, cells=cells, variants=variants,
                      realisations=int(realisations), seed=int(seed), n_targets=int(n_targets),
-                     df_spread=df, quick=bool(quick), remnant=remnant, **setup)
+                     df_spread=df, quick=bool(quick), remnant=remnant,
+                     interpolation=interpolation, normalise=bool(normalise), **setup)
 
 
 def _protocol_cells(protocol: str, plants: Sequence[str], ratios: Sequence[float],
-                    di_gain: float | None) -> tuple[tuple[Cell, ...], dict[str, Any]]:
-    """Cells and study set-up from an experiment protocol (see :func:`build_study`)."""
+                    di_gain: float | None, params_table: str | None = None
+                    ) -> tuple[tuple[Cell, ...], dict[str, Any]]:
+    """Cells and study set-up from an experiment protocol (see :func:`build_study`);
+    ``params_table``: take the operator parameters from this reference table instead."""
     from hoid.protocol import load_protocol
+    from hoid.reference import condition as ref_condition
 
     prot = load_protocol(protocol)
     cells = []
@@ -374,8 +454,10 @@ def _protocol_cells(protocol: str, plants: Sequence[str], ratios: Sequence[float
         for nr in ratios:
             if not 0.0 <= float(nr) < 1.0:
                 raise ParameterError(f"noise ratio {nr!r} must be in [0, 1)")
-            cells.append(Cell(p, gain, float(nr), float(cond.T_lr), dict(cond.model_params),
-                              f"protocol:{prot.name}:{cond.id}", float(cond.preview_time)))
+            params, source = dict(cond.model_params), f"protocol:{prot.name}:{cond.id}"
+            if params_table:
+                params, source = dict(ref_condition(params_table, p).params), f"{source}+{params_table}"
+            cells.append(Cell(p, gain, float(nr), float(cond.T_lr), params, source, float(cond.preview_time)))
     # forcing sets the study can load by name: shipped ones (inline sets are not)
     from hoid.forcing import available_forcing
 
