@@ -14,6 +14,17 @@ enters the plant input filtered by the inverse plant; its own spectrum is then t
 output-equivalent one, ``|F_d·H_ce|``, not the inverse-plant-shaped input amplitudes
 (whose growth with ω hides the drop).  :func:`forcing_spectrum` undoes that shaping,
 :func:`forcing_bandwidth` applies the rule.
+
+McRuer's rules: sourced numbers or none
+---------------------------------------
+App. 7.2 prints the rules' form (Eqs. 7.1–7.3) and the common slope 0.18, not the
+per-plant constants ω_c0, τ_0 and Δτ.  :func:`mcruer_prediction` returns numbers only
+for a plant kind whose constants are in ``data/reference/crossover/mcruer_jex1967.toml``
+with their primary source, table and page; the file holds none today (the copies of
+McRuer et al. 1965, McRuer & Jex 1967 and McRuer & Krendel 1974 at hand lack the tables),
+so predictions are NaN and the reports state the rules qualitatively
+(:data:`MCRUER_RULES`) and check the measured crossovers against their directions
+(:func:`mcruer_checks`).
 """
 
 from __future__ import annotations
@@ -28,7 +39,28 @@ import numpy as np
 from hoid.errors import DataError, ParameterError, check_option
 
 __all__ = ["forcing_bandwidth", "forcing_spectrum", "mcruer_prediction", "mcruer_constants",
-           "mcruer_file", "DROP_FACTOR"]
+           "mcruer_file", "mcruer_checks", "MCRUER_RULES", "CONSTANT_KEYS", "SOURCE_KEYS", "DROP_FACTOR"]
+
+#: the constants of one plant kind (rad/s, s, s per rad/s) and what must name their source
+CONSTANT_KEYS = ("omega_c0", "tau_0", "delta_tau")
+SOURCE_KEYS = ("reference", "table", "page")
+
+#: McRuer's rules as the thesis states them, without numbers that have no source:
+#: (id, statement, source)
+MCRUER_RULES: tuple[tuple[str, str, str], ...] = (
+    ("bandwidth", "ω_c rises with the forcing bandwidth ω_i, with the same slope for every plant "
+                  "(Eq. 7.1: ω_c = ω_c0(H_c) + 0.18 ω_i)", "App. 7.2, Eq. 7.1"),
+    ("delay", "the effective delay τ_e falls linearly as ω_i rises (Eq. 7.2: τ_e = τ_0(H_c) − Δτ(H_c) ω_i)",
+     "App. 7.2, Eq. 7.2"),
+    ("margin", "φ_m = 90° − τ_e ω_c: a higher crossover frequency goes with a lower phase margin",
+     "App. 7.2, Eq. 7.3"),
+    ("plant", "with SI (K/s) dynamics both ω_c and φ_m are higher than with DI (K/s²) dynamics",
+     "App. 7.2 ('with SI dynamics, higher crossover frequencies and higher phase margins are found, "
+     "as expected')"),
+    ("preview", "the rules are for compensatory tracking: with preview the target loop's φ_m lies far "
+                "above them; the disturbance loop is compensatory and should follow them",
+     "App. 7.2 (target φ_m 'about 5 times larger than estimated')"),
+)
 
 
 def mcruer_file() -> Path:
@@ -45,18 +77,32 @@ DROP_FACTOR = 3.0
 
 @lru_cache(maxsize=None)
 def mcruer_constants(path: str | None = None) -> dict[str, Any]:
-    """The adjustment-rule constants file: ``constants[kind]``, ``verified``, ``source``."""
+    """The adjustment-rule constants file: ``constants[kind]`` (only sourced ones),
+    ``verified``, ``source``, ``searched``.
+
+    Raises
+    ------
+    DataError
+        A plant kind's constants lack one of :data:`CONSTANT_KEYS` or one of
+        :data:`SOURCE_KEYS` (a number is never accepted without its source, table and
+        page), or the file lacks ``verified``/``source``.
+    """
     p = Path(path) if path else mcruer_file()
     try:
         d = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise DataError(f"{p}: cannot read the McRuer constants ({exc})") from None
     for kind, c in d.get("constants", {}).items():
-        missing = [k for k in ("omega_c0", "tau_0", "delta_tau") if k not in c]
+        missing = [k for k in CONSTANT_KEYS if k not in c]
         if missing:
             raise DataError(f"{p}: constants.{kind} lacks {', '.join(missing)}")
+        unsourced = [k for k in SOURCE_KEYS if not str(c.get(k, "")).strip()]
+        if unsourced:
+            raise DataError(f"{p}: constants.{kind} has numbers without {', '.join(unsourced)}; "
+                            "a constant needs its primary source, table and page")
     if not isinstance(d.get("verified"), bool) or not d.get("source"):
         raise DataError(f"{p}: needs 'verified' (true/false) and 'source'")
+    d.setdefault("constants", {})
     return d
 
 
@@ -109,34 +155,65 @@ def mcruer_prediction(plant_kind: str, omega_i: float, *,
                       constants: Mapping[str, Mapping[str, float]] | None = None) -> dict[str, Any]:
     """Crossover frequency and phase margin by McRuer's rules (App. Eqs. 7.1–7.3).
 
-    ``ω_c = ω_c0 + 0.18 ω_i``, ``τ_e = τ_0 − Δτ ω_i``, ``φ_m = 90° − τ_e ω_c`` (deg).
+    ``ω_c = ω_c0 + 0.18 ω_i``, ``τ_e = τ_0 − Δτ ω_i``, ``φ_m = 90° − τ_e ω_c`` (deg), with
+    the constants of ``plant_kind`` from the shipped file (only constants with a named
+    source, table and page are there) or from ``constants``.
 
     Returns
     -------
     dict
-        ``omega_c`` (rad/s), ``tau_e`` (s), ``phase_margin`` (deg), ``verified`` (bool:
-        whether the constants were checked against the primary source, see
-        ``data/reference/crossover/mcruer_jex1967.toml``) and ``note`` (why a value is
-        NaN: the rules give a negative effective delay for this ω_i, outside the
-        regression they come from).
-
-    Raises
-    ------
-    ParameterError
-        No constants for ``plant_kind``.
+        ``omega_c`` (rad/s), ``tau_e`` (s), ``phase_margin`` (deg): NaN when no sourced
+        constants exist for ``plant_kind`` or the rules give τ_e ≤ 0; ``sourced`` (the
+        shipped file's constants were used), ``verified`` (the same, and the file is
+        marked verified; caller constants are never), ``source`` (reference, table and
+        page of the constants, "" without), ``note`` (why a value is NaN).
     """
     d = mcruer_constants()
     table = constants if constants is not None else d["constants"]
-    verified = constants is None and bool(d["verified"])  # caller constants: unknown provenance
+    nan = float("nan")
+    out: dict[str, Any] = {"omega_c": nan, "tau_e": nan, "phase_margin": nan, "verified": False,
+                           "sourced": False, "source": "", "note": ""}
     if plant_kind not in table:
-        raise ParameterError(f"no McRuer constants for plant kind {plant_kind!r}; have {', '.join(table)}")
+        out["note"] = (f"no sourced constants for plant kind {plant_kind!r}: the rules are shown "
+                       "qualitatively (App. 7.2)")
+        return out
     c = table[plant_kind]
+    sourced = constants is None
     wc = float(c["omega_c0"]) + 0.18 * float(omega_i)
     tau_e = float(c["tau_0"]) - float(c["delta_tau"]) * float(omega_i)
-    out: dict[str, Any] = {"omega_c": wc, "tau_e": tau_e, "verified": verified, "note": "",
-                           "phase_margin": float(np.degrees(np.pi / 2 - tau_e * wc))}
+    out.update(omega_c=wc, tau_e=tau_e, phase_margin=float(np.degrees(np.pi / 2 - tau_e * wc)),
+               sourced=sourced, verified=sourced and bool(d["verified"]),
+               source=(", ".join(str(c[k]) for k in SOURCE_KEYS) if sourced else ""))
     if not tau_e > 0:
-        out.update(omega_c=float("nan"), phase_margin=float("nan"),
+        out.update(omega_c=nan, phase_margin=nan,
                    note=f"rules give tau_e = {tau_e:.2f} s <= 0 at omega_i = {omega_i:.3g} rad/s "
                         "(outside the range they were fitted on)")
     return out
+
+
+def mcruer_checks(summary) -> list[dict[str, Any]]:
+    """The measured crossovers against the directions of :data:`MCRUER_RULES`.
+
+    ``summary``: one row per condition with ``plant_kind`` and the measured
+    ``meas_{t,d}_omega_c`` (rad/s), ``meas_{t,d}_phase_margin`` (deg).  For each loop
+    (target, disturbance) with both an SI and a DI condition, the rule "plant" is
+    checked on the means over the conditions of each plant.  Returns rows
+    ``{"rule", "loop", "expected", "measured", "holds"}`` (``holds`` None when a value
+    is missing).
+    """
+    rows: list[dict[str, Any]] = []
+    if summary is None or len(summary) == 0 or "plant_kind" not in summary:
+        return rows
+    for loop, name in (("t", "target"), ("d", "disturbance")):
+        for q, sym, unit in (("omega_c", "ω_c", "rad/s"), ("phase_margin", "φ_m", "deg")):
+            col = f"meas_{loop}_{q}"
+            if col not in summary:
+                continue
+            v = {k: np.asarray(summary.loc[summary["plant_kind"] == k, col], dtype=float) for k in ("SI", "DI")}
+            v = {k: x[np.isfinite(x)] for k, x in v.items()}
+            if not all(x.size for x in v.values()):
+                continue
+            si, di = float(np.mean(v["SI"])), float(np.mean(v["DI"]))
+            rows.append({"rule": "plant", "loop": name, "expected": f"{sym}(SI) > {sym}(DI)",
+                         "measured": f"{si:.3g} vs {di:.3g} {unit}", "holds": bool(si > di)})
+    return rows

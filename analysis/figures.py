@@ -326,8 +326,10 @@ def crossover_figure(summary: pd.DataFrame, fits: pd.DataFrame):
         for i, (q, unit) in enumerate((("omega_c", "rad/s"), ("phase_margin", "deg"))):
             ax = axes[i, j]
             ax.plot(x, summary[f"meas_{loop}_{q}"], "ks", ms=7, label="measured DF", zorder=4)
-            ax.plot(x, summary[f"mcruer_{loop}_{q}"], "x", color="#8e44ad", ms=8, mew=2,
-                    label="McRuer rules", zorder=4)
+            col = f"mcruer_{loop}_{q}"
+            mc = pd.to_numeric(summary[col], errors="coerce") if col in summary else pd.Series(dtype=float)
+            if np.isfinite(mc).any():  # only predictions from sourced constants
+                ax.plot(x, mc, "x", color="#8e44ad", ms=8, mew=2, label="McRuer rules", zorder=4)
             ok = fits[fits["status"] == "ok"] if len(fits) else fits
             methods = list(dict.fromkeys(ok["method"])) if len(ok) else []
             for k, m in enumerate(methods):

@@ -16,7 +16,8 @@ from hoid.provenance import software, utc_now
 if TYPE_CHECKING:  # pragma: no cover
     from analysis.subject import SubjectResult
 
-__all__ = ["subject_report", "figure_png", "provenance", "fmt", "html_table", "page_head", "mcruer_note"]
+__all__ = ["subject_report", "figure_png", "provenance", "fmt", "html_table", "page_head", "mcruer_note",
+           "mcruer_section"]
 
 _CSS = """
 body{font-family:-apple-system,'Segoe UI',Helvetica,Arial,sans-serif;margin:2em auto;max-width:1180px;
@@ -104,8 +105,40 @@ def page_head(title: str) -> str:
 
 
 def mcruer_note() -> str:
-    """Where the McRuer constants come from, and whether they were verified."""
+    """How McRuer's rules are shown: numbers only from constants with a named source."""
     from analysis.crossover import mcruer_constants
+
+    d = mcruer_constants()
+    if d["constants"]:
+        kinds = ", ".join(sorted(d["constants"]))
+        return (f"McRuer: App. Eqs. 7.1–7.3 with the sourced constants for {html.escape(kinds)} "
+                "(data/reference/crossover/mcruer_jex1967.toml names reference, table and page)")
+    return ("McRuer: the rules of App. 7.2 are shown qualitatively, without predicted numbers: the "
+            "thesis does not print the per-plant constants and no primary source of them is at hand "
+            "(data/reference/crossover/mcruer_jex1967.toml)")
+
+
+def mcruer_section(summary: pd.DataFrame) -> list[str]:
+    """HTML of McRuer's rules: the sourced predictions (if any), the rules in words and
+    the measured crossovers against their directions (:func:`analysis.crossover.mcruer_checks`)."""
+    from analysis.crossover import MCRUER_RULES, mcruer_checks
+
+    out = ["<h3>McRuer's verbal adjustment rules (compensatory tracking; App. 7.2)</h3>",
+           f"<p class='meta'>{mcruer_note()}.</p>"]
+    if "mcruer_t_omega_c" in summary and np.isfinite(pd.to_numeric(summary["mcruer_t_omega_c"],
+                                                                   errors="coerce")).any():
+        out.append(html_table(summary, _MCRUER_COLS, left=("condition", "plant_kind")))
+    out.append("<ul>" + "".join(f"<li>{html.escape(text)} ({html.escape(src)})</li>"
+                                for _, text, src in MCRUER_RULES) + "</ul>")
+    checks = mcruer_checks(summary)
+    if checks:
+        out.append("<table><tr><th>rule</th><th>loop</th><th>expected</th><th>measured (mean)</th>"
+                   "<th>as expected</th></tr>" + "".join(
+                       f"<tr><td>{html.escape(c['rule'])}</td><td>{html.escape(c['loop'])}</td>"
+                       f"<td>{html.escape(c['expected'])}</td><td>{html.escape(c['measured'])}</td>"
+                       f"<td>{'–' if c['holds'] is None else ('yes' if c['holds'] else '<b>no</b>')}</td></tr>"
+                       for c in checks) + "</table>")
+    return out
 
     d = mcruer_constants()
     label = "verified constants" if d["verified"] else "<b>unverified constants</b>"
@@ -271,10 +304,7 @@ def subject_report(res: "SubjectResult", tables: Mapping[str, pd.DataFrame] | No
     if res.conditions:
         out += ["<h2 id='summary'>Summary per condition</h2>",
                 html_table(summary, _SUMMARY_COLS, left=("condition", "plant")),
-                "<h3>McRuer's verbal adjustment rules (compensatory tracking; App. 7.2)" +
-                ("" if summary.get("mcruer_verified", pd.Series([False])).all() else
-                 " — <span class='warn'>unverified constants</span>") + "</h3>",
-                html_table(summary, _MCRUER_COLS, left=("condition", "plant_kind")),
+                *mcruer_section(summary),
                 "<h3>Weighted spread of the describing functions over the runs (μ<sub>σ</sub>, Eq. 11)</h3>",
                 html_table(summary, _SPREAD_COLS, left=("condition",)),
                 "<h2 id='variance'>Variance decomposition and remnant</h2>",

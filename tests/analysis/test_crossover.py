@@ -161,38 +161,68 @@ def test_forcing_bandwidth_of_a_1_over_f_spectrum_is_its_highest_sine():
     assert forcing_bandwidth(w[:4], np.ones(4)) == pytest.approx(w[3], rel=1e-15, abs=0)
 
 
-@pytest.mark.parametrize("kind", ["gain", "SI", "DI"])
-def test_mcruer_rules_every_output_by_hand(kind):
-    c = mcruer_constants()["constants"][kind]
+SOURCED = {"omega_c0": 4.0, "tau_0": 0.3, "delta_tau": 0.05}  # caller constants (not shipped values)
+
+
+def test_mcruer_rules_every_output_by_hand_with_caller_constants():
     w_i = 1.5
-    p = mcruer_prediction(kind, w_i)
-    wc = c["omega_c0"] + 0.18 * w_i                 # App. Eq. 7.1
-    tau_e = c["tau_0"] - c["delta_tau"] * w_i        # App. Eq. 7.2
+    p = mcruer_prediction("SI", w_i, constants={"SI": SOURCED})
+    wc = 4.0 + 0.18 * w_i                 # App. Eq. 7.1
+    tau_e = 0.3 - 0.05 * w_i              # App. Eq. 7.2
     # the same closed forms: rounding only (measured 0)
     assert p["omega_c"] == pytest.approx(wc, rel=1e-14, abs=0)
     assert p["tau_e"] == pytest.approx(tau_e, rel=1e-14, abs=0)
     assert p["phase_margin"] == pytest.approx(np.degrees(np.pi / 2 - tau_e * wc), rel=1e-14, abs=0)  # Eq. 7.3
-    assert p["verified"] is False and p["note"] == ""
-
-
-def test_mcruer_rules_si_numbers_and_the_negative_delay_guard():
-    p = mcruer_prediction("SI", 1.5)
-    # ω_c = 4.8 + 0.18·1.5 = 5.07; τ_e = 0.36 − 0.09·1.5 = 0.225; φ_m = 90° − 0.225·5.07 rad
-    # rounding only (measured <= 4.3e-16)
-    assert p["omega_c"] == pytest.approx(5.07, rel=1e-14, abs=0)
-    assert p["tau_e"] == pytest.approx(0.225, rel=1e-14, abs=0)
-    assert p["phase_margin"] == pytest.approx(90 - np.degrees(0.225 * 5.07), rel=1e-14, abs=0)
-    # ω_i = 16 rad/s (the old rule on an inverse-plant-shaped disturbance) gives τ_e < 0:
-    # no prediction instead of an 825° phase margin
-    bad = mcruer_prediction("DI", 16.07)
+    # caller constants have no recorded source: never "verified" or "sourced"
+    assert p["verified"] is False and p["sourced"] is False and p["note"] == ""
+    # a negative effective delay gives no prediction instead of a phase margin above 90°
+    bad = mcruer_prediction("SI", 16.07, constants={"SI": SOURCED})
     assert bad["tau_e"] < 0 and np.isnan(bad["phase_margin"]) and np.isnan(bad["omega_c"])
     assert "tau_e" in bad["note"]
-    with pytest.raises(ParameterError, match="no McRuer constants for plant kind 'tf'"):
-        mcruer_prediction("tf", 1.5)
 
 
-def test_mcruer_constants_file_cites_its_source():
+@pytest.mark.parametrize("kind", ["gain", "SI", "DI", "tf"])
+def test_no_mcruer_number_without_a_source(kind):
+    # the shipped file holds no constants: the thesis does not print them and the primary
+    # sources at hand lack the tables, so every prediction is NaN with the reason
+    assert mcruer_constants()["constants"] == {}
+    p = mcruer_prediction(kind, 1.5)
+    assert np.isnan(p["omega_c"]) and np.isnan(p["phase_margin"]) and np.isnan(p["tau_e"])
+    assert p["sourced"] is False and p["verified"] is False and "qualitatively" in p["note"]
+
+
+def test_mcruer_file_rejects_numbers_without_source_table_and_page(tmp_path):
+    from hoid.errors import DataError
+
+    base = 'kind = "crossover_adjustment"\nsource = "x"\nverified = true\n'
+    f = tmp_path / "c.toml"
+    f.write_text(base + "[constants.SI]\nomega_c0 = 4.8\ntau_0 = 0.36\ndelta_tau = 0.09\n"
+                 'reference = "McRuer et al. (1965), AFFDL-TR-65-15"\ntable = "T1"\n')
+    with pytest.raises(DataError, match="constants.SI has numbers without page"):
+        mcruer_constants(str(f))
+    f2 = tmp_path / "c2.toml"
+    f2.write_text(base + "[constants.SI]\nomega_c0 = 4.8\ntau_0 = 0.36\ndelta_tau = 0.09\n"
+                  'reference = "R"\ntable = "T1"\npage = "12"\n')
+    assert mcruer_constants(str(f2))["constants"]["SI"]["page"] == "12"
+
+
+def test_mcruer_checks_compare_the_measured_ordering_with_the_rule():
+    import pandas as pd
+    from analysis.crossover import MCRUER_RULES, mcruer_checks
+
+    assert {r[0] for r in MCRUER_RULES} == {"bandwidth", "delay", "margin", "plant", "preview"}
+    s = pd.DataFrame({"plant_kind": ["SI", "SI", "DI", "DI"],
+                      "meas_t_omega_c": [2.0, 2.2, 1.5, 1.7], "meas_t_phase_margin": [40, 44, 50, 52],
+                      "meas_d_omega_c": [np.nan, 2.0, np.nan, 2.5]})
+    rows = {(r["loop"], r["expected"][:3]): r for r in mcruer_checks(s)}
+    assert rows[("target", "ω_c")]["holds"] is True and rows[("target", "ω_c")]["measured"] == "2.1 vs 1.6 rad/s"
+    assert rows[("target", "φ_m")]["holds"] is False           # 42 < 51 deg: against the rule
+    assert rows[("disturbance", "ω_c")]["holds"] is False       # 2.0 < 2.5
+    assert mcruer_checks(s[s["plant_kind"] == "SI"]) == []      # one plant: nothing to compare
+
+
+def test_mcruer_constants_file_records_what_was_searched():
     d = mcruer_constants()
-    assert set(d["constants"]) == {"gain", "SI", "DI"}
-    assert "AFFDL-TR-65-15" in d["source"] and "AGARD-AG-188" in d["source"] and "HFE-8" in d["source"]
-    assert d["verified"] is False    # not found in the primary sources: reports say so
+    text = d["source"] + " ".join(d["searched"])
+    assert "App. 7.2" in d["source"]
+    assert "AFFDL-TR-65-15" in text and "AGARD-AG-188" in text and "HFE-8" in text

@@ -105,7 +105,9 @@ def test_outputs_and_report(result, tmp_path):
     assert page.hrefs and all(h[1:] in page.ids for h in page.hrefs if h.startswith("#"))  # TOC resolves
     assert {"Run quality", "Training curve", "Summary per condition"} <= set(page.h2)
     assert page.n_tables >= 5
-    assert "unverified constants" in html              # McRuer constants not verified
+    # McRuer: no shipped constant has a source, so the rules are in words and no number
+    assert "shown qualitatively, without predicted numbers" in html and "higher phase margins" in html
+    assert "McRuer ω" not in html and "McRuer φ" not in html
     assert "one 120 s base period after a 8 s run-in" in html   # from the data, not a fixed text
     # the virtual operator's true parameters are shown beside the fits
     assert ">true<" in html and "virtual operator" in html
