@@ -139,8 +139,9 @@ def _main(argv: list[str] | None) -> int:
     tabs = write_tables(results, out)
     figs = make_figures(spec.name, results, out)
     cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
-    write_findings(spec.name, tabs, out, command=cmd)
-    print(f"results: {out / 'results.parquet'}; tables: {out / 'summary.md'}; findings: {out / 'findings.md'}; figures: {len(figs)} in {out / 'figures'}")
+    write_findings(spec.name, tabs, out, command=cmd, results=results)
+    print(f"results: {out / 'results.parquet'}; tables: {out / 'summary.md'}; findings: {out / 'findings.md'}; "
+          f"page tables: {out / 'reproduction.md'}; figures: {len(figs)} in {out / 'figures'}")
     ms = tabs["methods"]
     if not ms.empty:
         cols = ["plant", "noise_ratio", "method", "n", "mae_median", "mae_p97.5", "vaf_mean", "time_median"]

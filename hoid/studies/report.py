@@ -138,8 +138,10 @@ def findings(study: str, tabs: dict[str, pd.DataFrame]) -> list[dict]:
     return out
 
 
-def write_findings(study: str, tabs: dict[str, pd.DataFrame], out: str | Path, command: str = "") -> Path:
-    """Write ``OUT/findings.md`` (a Markdown table) and return its path."""
+def write_findings(study: str, tabs: dict[str, pd.DataFrame], out: str | Path, command: str = "",
+                   results: pd.DataFrame | None = None) -> Path:
+    """Write ``OUT/findings.md`` (a Markdown table) and return its path; with
+    ``results`` also ``OUT/reproduction.md``, the tables of docs/reproduction.md."""
     rows = findings(study, tabs)
     lines = [f"# Findings of study {study}", ""]
     if command:
@@ -150,4 +152,9 @@ def write_findings(study: str, tabs: dict[str, pd.DataFrame], out: str | Path, c
         lines.append(f"| {r['finding']} | {r['thesis']} | {r['ours']} | {h} |")
     p = Path(out) / "findings.md"
     p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    if results is not None:  # the tables of docs/reproduction.md (hoid.studies.page)
+        from hoid.studies.page import reproduction_markdown
+
+        (Path(out) / "reproduction.md").write_text(reproduction_markdown(study, results, command),
+                                                   encoding="utf-8")
     return p
