@@ -298,7 +298,7 @@ def test_protocol_defines_the_study_and_overrides_are_recorded():
     assert d["forcing"] == "vanderel2016" and d["disturbance_scaling"] == "plant_input"
     assert d["protocol"] == "bentinck2020" and o.fingerprint() != s.fingerprint()
     # without a protocol or options the fingerprint keeps its old form (resume stays valid)
-    assert "disturbance_scaling" not in build_study("paper2", quick=True).to_dict()
+    assert "disturbance_scaling" not in build_study("paper2", quick=True, protocol="none").to_dict()
     with pytest.raises(ParameterError, match="disturbance_scaling"):
         build_study("paper2", disturbance_scaling="plant_output")
     with pytest.raises(HoidError, match="unknown protocol 'nope'"):
@@ -344,7 +344,7 @@ def test_remnant_options_fix_or_share_the_gain():
     assert remnant_gain(shared, cell, "td") == remnant_gain(shared, cell, "t") == g_t
     d = simulate_realisation(fixed, cell, 1, "td", 11)
     assert d.meta["remnant_gain"] == g_td
-    assert fixed.to_dict()["remnant"] == "fixed_gain" and "remnant" not in tuned.to_dict()
+    assert fixed.to_dict()["remnant"] == "fixed_gain" and tuned.to_dict()["remnant"] == "noise_ratio"
 
 
 def test_forcing_study_specs_and_side_by_side_table(tmp_path):

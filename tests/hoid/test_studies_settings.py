@@ -1,0 +1,188 @@
+"""The studies at the experiment's settings: protocol default, disturbance reading,
+OLDF interpolation options, Paper I's narrowed DI pool, and the reproduction-page tables."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hoid.errors import ParameterError
+from hoid.studies import build_study
+from hoid.studies.spec import DEFAULT_PROTOCOL, PAPER1_NARROW_AFTER, paper1_di_window
+
+
+def test_studies_default_to_the_experiment_protocol_and_plant_input_is_an_option():
+    from hoid.protocol import load_protocol
+    from hoid.reference import condition
+
+    prot = load_protocol("bentinck2020")
+    for name in ("paper2", "paper1", "umethods"):
+        s = build_study(name, quick=True)
+        assert (s.protocol, s.protocol_hash) == (DEFAULT_PROTOCOL, prot.content_hash)
+        assert (s.forcing, s.disturbance_scaling) == ("bentinck2020", "output_equivalent")
+        assert (s.fs, s.run_in) == (prot.timing.fs, prot.timing.run_in)
+        for c in s.cells:
+            cond = prot.condition(f"{c.plant}-td")
+            assert (c.plant_gain, c.T_lr, c.preview_time) == (float(cond.plant.num[-1]), cond.T_lr, 2.0)
+            # paper2 and umethods: the protocol's operator; paper1: Paper I Table III
+            want = condition("paper1_table3", c.plant).params if name == "paper1" else cond.model_params
+            assert dict(c.params) == dict(want)
+    assert [c for c in build_study("paper1").cells if c.plant == "DI"][0].params["tau_f"] == 0.95
+    # the sensitivity case: the disturbance added at the plant input, everything else kept
+    pi = build_study("paper2", quick=True, disturbance_scaling="plant_input")
+    assert (pi.disturbance_scaling, pi.protocol) == ("plant_input", "bentinck2020")
+    assert pi.fingerprint() != build_study("paper2", quick=True).fingerprint()
+    # no protocol: the reference tables and the disturbance at the plant input
+    for none in ("none", "", None):
+        r = build_study("paper2", quick=True, protocol=none)
+        assert (r.protocol, r.disturbance_scaling) == ("", "plant_input")
+        assert r.cells[0].table == "paper2_table2"
+
+
+def test_help_shows_the_protocol_default_and_the_interpolation_options():
+    env = dict(os.environ)
+    out = subprocess.run([sys.executable, "-m", "hoid", "study", "paper2", "--help"], capture_output=True,
+                         text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    text = " ".join(out.stdout.split())
+    assert "--protocol NAME|PATH|none" in text and "(default bentinck2020:" in text
+    assert "output-equivalent disturbance" in text
+    assert "--interpolation {linear,polar}" in text and "(default linear)" in text
+    assert "--raw-interpolation" in text and "Prelim. Eqs. 2.1-2.4" in text
+    assert "--di-limits {narrowed,full}" in text and "Paper I Sec. V-B" in text
+
+
+def test_interpolation_options_reach_the_oldf_variant_and_are_checked():
+    s = build_study("paper2", quick=True, interpolation="polar", normalise=False)
+    oldf = [v for v in s.variants if v.method == "OLDF"][0]
+    assert dict(oldf.options) == {"starts": 20, "interpolation": "polar", "normalise": False}
+    # every method that accepts the options gets them (the Nelder-Mead family shares one
+    # signature; only OLDF fits the multi-loop FC describing functions); SSID does not
+    for v in s.variants:
+        assert ("interpolation" in v.options) == (v.method != "SSID")
+    assert (s.interpolation, s.normalise) == ("polar", False)
+    d = s.to_dict()
+    assert (d["interpolation"], d["normalise"]) == ("polar", False)
+    assert s.fingerprint() != build_study("paper2", quick=True).fingerprint()
+    with pytest.raises(ParameterError, match="interpolation='cubic'"):
+        build_study("paper2", interpolation="cubic")
+    with pytest.raises(ParameterError, match="di_limits='half'"):
+        build_study("paper1", di_limits="half")
+
+
+def test_paper1_narrows_the_di_pool_above_d_cp_5_only():
+    win = paper1_di_window()
+    # App. Table 1.1, combined DI column (data/reference/app_table1_3.toml)
+    assert win == {"K_e": (0.12, 0.51), "tau_f": (0.37, 1.93)}
+    s = build_study("paper1", densities=[4, 5, 7, 12])
+    opts = {v.label: dict(v.options) for v in s.variants}
+    assert "pool_window" not in opts["SSID_d04"] and "pool_window" not in opts["SSID_d05"]
+    for lab in ("SSID_d07", "SSID_d12"):
+        assert opts[lab]["pool_window"] == {"DI": {"K_e": [0.12, 0.51], "tau_f": [0.37, 1.93]}}
+    assert PAPER1_NARROW_AFTER == 5
+    full = build_study("paper1", densities=[7], di_limits="full")
+    assert "pool_window" not in full.variants[0].options
+
+
+
+
+def test_pool_window_keeps_the_grid_points_and_only_the_plant_kind_named():
+    from hoid.ssid.pool import CandidatePool
+
+    pool = CandidatePool.from_density("DI", 7)
+    sub = pool.within(paper1_di_window())
+    g, s = pool.grids, sub.grids
+    # the same Eq. 21 grid points (step of the full-limit grid), only those inside the window
+    keep = (g["K_e"] >= 0.12) & (g["K_e"] <= 0.51)
+    np.testing.assert_array_equal(s["K_e"], g["K_e"][keep])
+    assert s["K_e"].size == 8 and g["K_e"].size == 42          # 0.146 .. 0.488 of 0.1 .. 2
+    assert set(s["tau_f"]) <= set(g["tau_f"]) and s["tau_f"].min() >= 0.37 and s["tau_f"].max() <= 1.93
+    for n in ("T_Le", "tau_v", "omega_nms", "zeta_nms", "T_lf"):
+        np.testing.assert_array_equal(s[n], g[n])
+    assert sub.n_entries * 42 == pool.n_entries * 8
+    with pytest.raises(ParameterError, match="holds no value"):
+        pool.within({"K_e": (0.101, 0.11)})
+    with pytest.raises(ParameterError, match="'K_f' is not a pool parameter"):
+        pool.within({"K_f": (0.1, 1.0)})
+
+
+@pytest.mark.parametrize("kind", ["DI", "SI"])
+def test_ssid_pool_window_is_the_argmin_of_the_windowed_pool(kind):
+    """SSID with ``pool_window`` returns exactly what a search of the sub-pool returns;
+    a window keyed by another plant kind leaves the search alone."""
+    from hoid.identify.registry import get_method
+    from hoid.models.operator import model_for_plant
+    from hoid.models.plants import double_integrator, single_integrator
+    from hoid.ssid.method import identify_arrays
+    from hoid.ssid.pool import CandidatePool
+    from hoid.forcing import load_forcing
+
+    plant = double_integrator(5.0) if kind == "DI" else single_integrator(1.5)
+    model = model_for_plant(kind, 2.0)
+    true = {"DI": dict(K_e=0.33, T_Le=1.27, tau_v=0.33, omega_nms=7.4, zeta_nms=0.13, K_f=0.95,
+                       tau_f=1.05, T_lf=1.15),
+            "SI": dict(K_e=1.25, tau_v=0.23, omega_nms=13.0, zeta_nms=0.13, K_f=1.0, tau_f=0.6,
+                       T_lf=0.15)}[kind]
+    w = load_forcing("bentinck2020").targets[0].omega
+    theta = model.vector(true)
+    H = (model.H_ot(w, theta) * plant.freqresp(w)) / (1 + model.H_ox(w, theta) * plant.freqresp(w))
+    pool = CandidatePool.from_density(kind, 2)
+    window = {"K_e": (0.12, 0.51) if kind == "DI" else (0.9, 1.6), "tau_f": (0.37, 1.93)}
+    a = identify_arrays(w, H, plant, pool=pool, pool_window={kind: window}, parallel=False, progress=False)
+    b = identify_arrays(w, H, plant, pool=pool.within(window), parallel=False, progress=False)
+    assert a.params == b.params and a.cost == b.cost
+    assert window["K_e"][0] <= a.params["K_e"] <= window["K_e"][1]
+    other = "SI" if kind == "DI" else "DI"
+    c = identify_arrays(w, H, plant, pool=pool, pool_window={other: window}, parallel=False, progress=False)
+    d = identify_arrays(w, H, plant, pool=pool, parallel=False, progress=False)
+    assert c.params == d.params and c.extra["pool"]["entries"] == pool.n_entries
+    assert a.extra["pool"]["entries"] == pool.within(window).n_entries < pool.n_entries
+    assert get_method("SSID").accepts("pool_window")
+
+
+# ----------------------------------------------------------------------------- page tables
+def _rows():
+    # two U2_td fits with known intervals: K_e covered (|1.3-1.25| = 0.05 <= 1.96*0.03),
+    # tau_v not covered (|0.30-0.23| = 0.07 > 1.96*0.02), zeta_nms on a bound (left out)
+    base = {"status": "ok", "method_name": "U2_td", "method": "U2_td", "plant": "SI", "noise_ratio": 0.5,
+            "uncertainty_method": "gauss-newton", "true_K_e": 1.25, "true_tau_v": 0.23, "true_zeta_nms": 0.13}
+    r1 = dict(base, realisation=1, mae=10.0, p_K_e=1.3, se_K_e=0.03, p_tau_v=0.30, se_tau_v=0.02,
+              p_zeta_nms=0.05, se_zeta_nms=0.001, at_bound="zeta_nms")
+    r2 = dict(base, realisation=2, mae=20.0, p_K_e=1.2, se_K_e=0.01, p_tau_v=0.231, se_tau_v=0.01,
+              p_zeta_nms=0.2, se_zeta_nms=np.nan, at_bound="")
+    ss = dict(base, method_name="SSID", method="SSID", realisation=1, mae=40.0, p_K_e=1.0, se_K_e=0.5,
+              at_bound="")
+    return pd.DataFrame([r1, r2, ss])
+
+
+def test_measured_coverage_and_good_share_by_hand():
+    from hoid.studies.page import coverage, good_share, trust_table
+
+    df = _rows()
+    u = df[df["method"] == "U2_td"]
+    # r1: K_e yes, tau_v no, zeta_nms at bound; r2: K_e no (0.05 > 0.0196), tau_v yes, zeta no se
+    assert coverage(u) == (0.5, 4)
+    assert np.isnan(good_share(u))                       # no verdict column: no share
+    assert good_share(u.assign(verdict=["good", "doubtful"])) == 0.5
+    t = trust_table(df)
+    assert "| SI | U2_td | 2 | no verdict | 4 | 50 % | gauss-newton |" in t
+    # an SSID grid-point curvature is never shown as an interval
+    assert "| SI | SSID | 1 | no verdict | 0 | no interval (grid-point curvature) | none |" in t
+
+
+def test_reproduction_tables_of_a_study(tmp_path):
+    from hoid.studies.page import mae_table, reproduction_markdown
+
+    df = _rows()
+    t = mae_table(df, ["SSID", "U2_td"])
+    assert t.splitlines()[0] == "| plant | NR | SSID | U2_td |"
+    assert "| SI | 0.5 | 40 | 15 (15) |" in t                 # one value; median (mean) of 10, 20
+    md = reproduction_markdown("paper2", df.assign(forcing="bentinck2020", disturbance_scaling="output_equivalent",
+                                                   protocol="bentinck2020"), command="python -m hoid study paper2")
+    assert "Realisations per noisy cell: 2." in md and "output_equivalent" in md
+    assert "## Noisy fits with a parameter on a bound" in md and "| SI | 0.5 | 0 % | 50 % |" in md
