@@ -60,11 +60,15 @@ def findings(study: str, tabs: dict[str, pd.DataFrame]) -> list[dict]:
         for m, noiseless in (("SSID", 20), ("CLDF_t", 30)):
             if m not in methods:
                 continue
-            noisy = [_mae(ms, "DI", r, m) for r in ratios if r > 0]
-            out.append({"finding": f"DI: {m} median MAE above 50 % at every nonzero NR",
-                        "thesis": "'MAEs of over 50%' (Sec. V-B1; Fig. 6 box plots: median)", "ours": ", ".join(f"NR {r:g}: {_f(v)} %" for r, v in
-                                                            zip([r for r in ratios if r > 0], noisy)),
-                        "holds": bool(noisy and min(noisy) > 50)})
+            noisy_r = [r for r in ratios if r > 0]
+            for stat in ("median", "mean"):
+                # Sec. V-B1 and the caption of Fig. 6 name no statistic: both are reported
+                noisy = [_mae(ms, "DI", r, m, stat) for r in noisy_r]
+                out.append({"finding": f"DI: {m} {stat} MAE above 50 % at every nonzero NR",
+                            "thesis": "'MAEs of over 50% are obtained for all nonzero noise ratios' (Sec. V-B1; "
+                                      "no statistic named)",
+                            "ours": ", ".join(f"NR {r:g}: {_f(v)} %" for r, v in zip(noisy_r, noisy)),
+                            "holds": bool(noisy and min(noisy) > 50)})
             out.append({"finding": f"DI: {m} MAE for noiseless data", "thesis": f"about {noiseless} %",
                         "ours": f"{_f(_mae(ms, 'DI', 0.0, m))} %", "holds": None})
         for m in methods:
@@ -73,6 +77,14 @@ def findings(study: str, tabs: dict[str, pd.DataFrame]) -> list[dict]:
                 out.append({"finding": f"SI, NR = 0.25: {m} median MAE below 40 %",
                             "thesis": "< 40 % for all methods (Sec. V-B1); ~15 % max (Sec. VI)",
                             "ours": f"{_f(v)} %", "holds": bool(v < 40)})
+        for m in ("U2_td", "OLDF"):
+            # Sec. V-B4, Fig. 11 (errorbars: mean and 95 % interval): "the mean error does not exceed 20"
+            g = ms[(ms["method"] == m) & (ms["noise_ratio"] > 0)] if "eps_ol_mean" in ms else ms.iloc[0:0]
+            if len(g):
+                v = g["eps_ol_mean"].to_numpy(float)
+                out.append({"finding": f"{m}: mean eps_OL at most 20 in every noisy cell",
+                            "thesis": "'the mean error does not exceed 20 (for both dynamics)' (Sec. V-B4; mean)",
+                            "ours": f"{_f(np.nanmin(v))}-{_f(np.nanmax(v))}", "holds": bool(np.nanmax(v) <= 20)})
         ds = tabs.get("df_spread", pd.DataFrame())
         if not ds.empty:
             for plant in ("SI", "DI"):
@@ -121,13 +133,28 @@ def findings(study: str, tabs: dict[str, pd.DataFrame]) -> list[dict]:
                     continue
                 txt = ", ".join(f"{m[-3:]}: {_f(v)} %" for m, v in zip(g["method"], g["mae_median"]))
                 holds = None
-                if plant == "SI" and r == 0.25:  # realistic SI level (Paper II Sec. V-A: ~0.2-0.3)
+                if plant == "SI" and r in (0.25, 0.5):
+                    # Paper I Sec. VI: "MAE of less than 20 % for realistic noise ratios (i.e.,
+                    # between 0.25 and 0.5)"; no statistic named (Fig. 6 markers: median)
                     d5 = g[g["method"] == "SSID_d05"]["mae_median"]
                     holds = bool(len(d5) and float(d5.iloc[0]) < 20)
                 out.append({"finding": f"{plant}, NR = {r:g}: SSID median MAE against d_CP",
-                            "thesis": ("SI: < 50 % always, < ~20 % at realistic NR" if plant == "SI"
+                            "thesis": ("SI: median < 50 % always (Sec. V-B); < 20 % for NR 0.25-0.5 (Sec. VI)"
+                                       if plant == "SI"
                                        else "DI: > 100 % at some densities; ~30 % at NR 0.75 after d_CP = 5"),
                             "ours": txt, "holds": holds})
+            # Paper I Sec. V-B: "Only at d_CP = 12, the noiseless estimates become better
+            # than the medians of the noisy fits" (DI)
+            if plant == "DI":
+                g12 = ms[(ms["plant"] == "DI") & (ms["method"] == "SSID_d12")]
+                if len(g12) and (g12["noise_ratio"] == 0).any() and (g12["noise_ratio"] > 0).any():
+                    q0 = float(g12.loc[g12["noise_ratio"] == 0, "mae_median"].iloc[0])
+                    qn = g12.loc[g12["noise_ratio"] > 0, "mae_median"].to_numpy(float)
+                    out.append({"finding": "DI, d_CP = 12: noiseless MAE below the medians of every noisy cell",
+                                "thesis": "'Only at d_CP = 12, the noiseless estimates become better than the "
+                                          "medians of the noisy fits' (Sec. V-B; median)",
+                                "ours": f"noiseless {_f(q0)} %; noisy medians {', '.join(_f(v) for v in qn)} %",
+                                "holds": bool(q0 < np.nanmin(qn))})
             tm = tabs.get("time", pd.DataFrame())
             g = tm[tm["plant"] == plant] if not tm.empty else tm
             if len(g):
