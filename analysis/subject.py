@@ -236,6 +236,8 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
         opts_all[m] = {k: v for k, v in DEFAULT_OPTIONS.items() if meth.accepts(k)}
         if meth.accepts("interpolation"):  # the FC describing functions of OLDF, as above
             opts_all[m]["interpolation"] = interpolation
+        if meth.accepts("normalise") and not normalise:  # raw coefficients, as above
+            opts_all[m]["normalise"] = False
         opts_all[m].update((method_options or {}).get(m, {}))
     named = operator_model or fd.meta.get("operator_model")
     try:

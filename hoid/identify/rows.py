@@ -121,10 +121,11 @@ def _closed_loop_rows(data, method: str) -> tuple[np.ndarray, ...]:
     return om, y, kind, h, a, np.zeros_like(a), np.ones(om.size)
 
 
-def _oldf_rows(data, interpolation: str, wb: float) -> tuple[np.ndarray, ...]:
+def _oldf_rows(data, interpolation: str, wb: float, normalise: bool = True) -> tuple[np.ndarray, ...]:
     """OLDF rows: H_ot then H_ox of the multi-loop FC method at ω_t ∪ ω_d, the
-    extrapolated outer points with base weight 0."""
-    w2, Hot, Hox, wk = multiloop_fc(data, interpolation)
+    extrapolated outer points with base weight 0 (``normalise``: see
+    :func:`hoid.frequency.multiloop.multiloop_fc`)."""
+    w2, Hot, Hox, wk = multiloop_fc(data, interpolation, normalise=normalise)
     hh = np.rint(w2 / wb).astype(np.int64)
     y = np.concatenate([Hot, Hox])
     if not np.all(np.isfinite(y)):
@@ -135,7 +136,7 @@ def _oldf_rows(data, interpolation: str, wb: float) -> tuple[np.ndarray, ...]:
 
 
 def build_rows(method: str, data, *, weights=None, omega_max: float | None = None,
-               interpolation: Literal["linear", "polar"] = "linear") -> CostRows:
+               interpolation: Literal["linear", "polar"] = "linear", normalise: bool = True) -> CostRows:
     """The cost rows of ``method`` on ``data`` (see the module table)."""
     if method not in METHODS:
         raise ParameterError(f"unknown NM method {method!r}; valid: {', '.join(METHODS)}")
@@ -160,7 +161,7 @@ def build_rows(method: str, data, *, weights=None, omega_max: float | None = Non
     elif method in ("CLDF_t", "CLDF_td"):
         om, y, kind, h, a, b, base = _closed_loop_rows(data, method)
     else:  # OLDF
-        om, y, kind, h, a, b, base = _oldf_rows(data, interpolation, wb)
+        om, y, kind, h, a, b, base = _oldf_rows(data, interpolation, wb, normalise)
     W = _weights(weights, om, base, method)
     harmonic_ok = np.allclose(h * wb, om, rtol=1e-9, atol=0.0)
     return CostRows(kind=np.asarray(kind, np.int64), omega=om, y=y, a=a, b=b, weight=W,

@@ -47,7 +47,7 @@ def identify(method: str, data, *, starts: int = 100, seed: int | None = 0, weig
              implementation: Literal["fast", "reference"] = "fast",
              backend: Literal["compiled", "numpy"] | None = None, polish: bool = False,
              omega_max: float | None = None, interpolation: Literal["linear", "polar"] = "linear",
-             maxiter: int | None = None, xatol: float = 1e-4, fatol: float = 1e-4,
+             normalise: bool = True, maxiter: int | None = None, xatol: float = 1e-4, fatol: float = 1e-4,
              initial_step: float = 0.1, threads: int = 1,
              engine: Literal["auto", "batch", "compiled"] = "auto",
              vaf_frequencies: Literal["forcing", "all"] = "all") -> IdentificationResult:
@@ -83,6 +83,10 @@ def identify(method: str, data, *, starts: int = 100, seed: int | None = 0, weig
         is the default: on noiseless simulated Paper II data (shipped bentinck2020
         forcing) it gives the smaller OLDF MAE (SI 51 % vs 85 %, DI 24 % vs 27 %;
         docs/reproduction.md).
+    normalise : bool
+        OLDF: True (default) interpolates each set's coefficients divided by that set's
+        own forcing coefficient (smooth ratios); False the raw coefficients, as Prelim.
+        Eqs. 2.1–2.4 print them (:func:`hoid.frequency.multiloop.multiloop_fc`).
     maxiter, xatol, fatol, initial_step
         Nelder–Mead settings.
     threads : int
@@ -97,7 +101,8 @@ def identify(method: str, data, *, starts: int = 100, seed: int | None = 0, weig
     t0 = time.perf_counter()
     model = default_model(data) if model is None else model
     spec = task_spec(model.spec, getattr(data, "preview_time", None), bounds)
-    rows = build_rows(method, data, weights=weights, omega_max=omega_max, interpolation=interpolation)
+    rows = build_rows(method, data, weights=weights, omega_max=omega_max, interpolation=interpolation,
+                      normalise=normalise)
     backend = backend or ("compiled" if implementation == "fast" else "numpy")
     cost = Cost(model, rows, backend)
     if isinstance(x0, Mapping):
@@ -123,7 +128,7 @@ def identify(method: str, data, *, starts: int = 100, seed: int | None = 0, weig
                "bounds": {n: [lo, hi] for n, lo, hi in zip(spec.names, spec.lower, spec.upper)},
                "cost_normalisation": "sum W|eps|^2 / sum W|data|^2",
                "polish": bool(polish), "bounds_source": BOUNDS_SOURCE, "stderr_dof": dof,
-               **({"interpolation": interpolation} if method == "OLDF" else {})},
+               **({"interpolation": interpolation, "normalise": bool(normalise)} if method == "OLDF" else {})},
         at_bound=at_bound(model.mapping(theta), lims), stderr=se,
         uncertainty_method="gauss-newton" if se else "")
 

@@ -157,12 +157,13 @@ def score_fit(cell: Cell, data, forcing, params: dict[str, float]) -> dict[str, 
     return out
 
 
-def df_spread_row(data) -> dict[str, float]:
+def df_spread_row(data, interpolation: str = "linear", normalise: bool = True) -> dict[str, float]:
     """Weighted DF spreads μ_σ (Eq. 11) of H_cl,t, H_cl,d, H_ot and H_ox over the runs:
-    the suite's one definition (:mod:`hoid.frequency.describing`), as in a subject report."""
+    the suite's one definition (:mod:`hoid.frequency.describing`), as in a subject report,
+    with the study's multi-loop FC interpolation (``StudySpec.interpolation``, ``normalise``)."""
     from hoid.frequency.describing import describing_functions
 
-    s = describing_functions(data).spread
+    s = describing_functions(data, interpolation=interpolation, normalise=normalise).spread
     return {"sigma_cl_t": s["H_cl_t"], "sigma_cl_d": s["H_cl_d"], "sigma_ot": s["H_ot"], "sigma_ox": s["H_ox"]}
 
 
@@ -178,7 +179,7 @@ def run_task(spec: StudySpec, task: Task, data) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         if task.variant.method == DF_SPREAD:
-            row.update(df_spread_row(data))
+            row.update(df_spread_row(data, spec.interpolation, spec.normalise))
             row["wall_time"] = time.perf_counter() - t0
         else:
             method = get_method(task.variant.method)

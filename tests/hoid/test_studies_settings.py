@@ -186,3 +186,30 @@ def test_reproduction_tables_of_a_study(tmp_path):
                                                    protocol="bentinck2020"), command="python -m hoid study paper2")
     assert "Realisations per noisy cell: 2." in md and "output_equivalent" in md
     assert "## Noisy fits with a parameter on a bound" in md and "| SI | 0.5 | 0 % | 50 % |" in md
+
+
+@pytest.mark.slow
+def test_interpolation_and_raw_coefficients_reach_oldf_and_the_df_spread():
+    """Known answer: a study task of OLDF gives exactly the fit of ``identify("OLDF", ...)``
+    with the study's interpolation options on the same data and seed, and the options
+    change the fit (noiseless data: only the interpolation error differs)."""
+    from hoid.frequency.describing import describing_functions
+    from hoid.nm.methods import identify
+    from hoid.studies.work import df_spread_row, run_task, simulate_realisation
+
+    rows = {}
+    for interp, norm in (("linear", True), ("polar", True), ("linear", False)):
+        s = build_study("paper2", quick=True, plants=["SI"], noise_ratios=[0.0], n_targets=2,
+                        methods=["OLDF"], interpolation=interp, normalise=norm)
+        task = [t for t in s.tasks() if t.variant.method == "OLDF"][0]
+        data = simulate_realisation(s, task.cell, 1, "td", task.data_seed)
+        row = run_task(s, task, data)
+        assert row["status"] == "ok", row.get("message")
+        ref = identify("OLDF", data, starts=20, seed=task.seed, interpolation=interp, normalise=norm)
+        assert row["p_K_e"] == ref.params["K_e"] and ref.extra["normalise"] is norm
+        assert ref.extra["interpolation"] == interp
+        sp = df_spread_row(data, interp, norm)
+        assert sp["sigma_ot"] == describing_functions(data, interpolation=interp, normalise=norm).spread["H_ot"]
+        rows[(interp, norm)] = (row["p_K_e"], row["mae"], sp["sigma_ot"])
+    assert len({v[0] for v in rows.values()}) == 3       # each option moves the OLDF fit
+    assert len({v[2] for v in rows.values()}) == 3       # and the open-loop DF spread
