@@ -56,6 +56,9 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--operator-model", choices=["gain", "SI", "DI"], default=None,
                    help="operator equalisation to fit when the plant is not a gain, 1/s or 1/s^2 "
                         "(default: the runs' metadata extra.operator_model)")
+    from analysis.fitcheck import add_options
+
+    add_options(p)  # interval estimator, fold fits, verdict thresholds
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -139,6 +142,9 @@ def _options(a) -> dict:
         opts["method_options"] = {"SSID": {"density": a.ssid_density}}
     if a.operator_model:
         opts["operator_model"] = a.operator_model
+    from analysis.fitcheck import from_args
+
+    opts["fit_check"] = from_args(a)
     return opts
 
 

@@ -1,6 +1,11 @@
 """Cohort report: subject status with links, per-subject tables, cohort-average DFs,
 repeated-measures statistics across conditions, and the method comparison of Paper II
-Figs. 9–10 (estimates and VAF per method across subjects)."""
+Figs. 9–10 (estimates and VAF per method across subjects).
+
+Statistics over fitted parameters (method comparison, box plots, the repeated-measures
+tests of the estimates) use the fits whose verdict is ``good`` only
+(:mod:`hoid.identify.verdict`); the report says how many fits each left out and for which
+reasons.  The per-subject tables show every fit with its verdict."""
 
 from __future__ import annotations
 
@@ -11,10 +16,10 @@ import numpy as np
 import pandas as pd
 
 from analysis.report import (SYMBOL, UNITS, _img, figure_png, fmt, html_table, mcruer_note, page_head,
-                             provenance)
+                             provenance, verdict_cell)
 from analysis.stats import compare_conditions
 
-__all__ = ["cohort_report", "cohort_dfs", "method_comparison", "STAT_QUANTITIES"]
+__all__ = ["cohort_report", "cohort_dfs", "method_comparison", "good_fits", "left_out", "STAT_QUANTITIES"]
 
 #: Summary quantities compared across conditions (measured, model-free).
 STAT_QUANTITIES = {"meas_t_omega_c": "ω<sub>c,t</sub> [rad/s]", "meas_t_phase_margin": "φ<sub>m,t</sub> [deg]",
@@ -41,16 +46,47 @@ def cohort_dfs(dfs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def method_comparison(fits: pd.DataFrame) -> pd.DataFrame:
-    """Per condition and method (Paper II Figs. 9–10): subjects fitted, median VAF and
-    per parameter the median and interquartile range across subjects."""
+def good_fits(fits: pd.DataFrame) -> pd.DataFrame:
+    """The fits whose verdict is ``good`` (tables without a verdict column: none)."""
+    if not len(fits) or "verdict" not in fits:
+        return fits.iloc[0:0]
+    return fits[(fits["status"] == "ok") & (fits["verdict"] == "good")]
+
+
+def left_out(fits: pd.DataFrame) -> pd.DataFrame:
+    """Per condition and method: fits with an estimate, how many are good, how many were
+    left out of the statistics and the tally of their reasons (e.g. ``at_bound:tau_f ×3``)."""
     ok = fits[fits["status"] == "ok"] if len(fits) else fits
+    rows = []
+    if ok.empty:
+        return pd.DataFrame(rows)
+    verdict = ok["verdict"] if "verdict" in ok else pd.Series("", index=ok.index)
+    for (cond, m), g in ok.assign(verdict=verdict).groupby(["condition", "method"], sort=False):
+        bad = g[g["verdict"] != "good"]
+        tally: dict[str, int] = {}
+        for rs in bad.get("reasons", pd.Series(dtype=str)).fillna(""):
+            for x in str(rs).split(","):
+                if x:
+                    tally[x] = tally.get(x, 0) + 1
+        rows.append({"condition": cond, "method": m, "fits": len(g), "good": len(g) - len(bad),
+                     "left_out": len(bad),
+                     "why": ", ".join(f"{k} ×{v}" for k, v in sorted(tally.items(), key=lambda kv: -kv[1]))
+                     or ("no verdict recorded" if "verdict" not in ok else "–")})
+    return pd.DataFrame(rows)
+
+
+def method_comparison(fits: pd.DataFrame) -> pd.DataFrame:
+    """Per condition and method (Paper II Figs. 9–10) over the *good* fits: subjects,
+    median VAF and validation VAF, and per parameter the median and interquartile range
+    across subjects."""
+    ok = good_fits(fits)
     if ok.empty:
         return pd.DataFrame()
     params = [c[2:] for c in ok.columns if c.startswith("p_")]
     rows = []
     for (cond, m), g in ok.groupby(["condition", "method"], sort=False):
-        r = {"condition": cond, "method": m, "n": g["subject"].nunique(), "vaf": g["vaf"].median()}
+        r = {"condition": cond, "method": m, "n": g["subject"].nunique(), "vaf": g["vaf"].median(),
+             "validation_vaf": g["validation_vaf"].median() if "validation_vaf" in g else np.nan}
         for p in params:
             v = g[f"p_{p}"].dropna()
             r[p] = (f"{fmt(v.median())} [{fmt(v.quantile(0.25))}–{fmt(v.quantile(0.75))}]" if len(v) else "–")
@@ -93,8 +129,8 @@ def _cohort_df_figure(cd: pd.DataFrame, condition: str, dfs: pd.DataFrame):
 
 def _parameter_stats(summary: pd.DataFrame, fits: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Every parameter of every method compared between the conditions that share a plant
-    kind (a K_e of a 1/s and of a 1/s² plant are different quantities)."""
-    ok = fits[fits["status"] == "ok"] if len(fits) else fits
+    kind (a K_e of a 1/s and of a 1/s² plant are different quantities); good fits only."""
+    ok = good_fits(fits)
     omni, post = [], []
     if ok.empty or "plant_kind" not in ok:
         return pd.DataFrame(), pd.DataFrame()
@@ -186,17 +222,27 @@ def cohort_report(tables: Mapping[str, pd.DataFrame], status: pd.DataFrame) -> s
                     html_table(post_p, pcols, left=("quantity", "a", "b"), raw=("quantity",)) + "</details>"]
     if len(fits) and (fits["status"] == "ok").any():
         mc = method_comparison(fits)
-        params = [c for c in mc.columns if c not in ("condition", "method", "n", "vaf")]
-        cols = {"condition": "condition", "method": "method", "n": "subjects", "vaf": "VAF median [%]"}
+        lo = left_out(fits)
+        params = [c for c in mc.columns if c not in ("condition", "method", "n", "vaf", "validation_vaf")]
+        cols = {"condition": "condition", "method": "method", "n": "subjects (good fits)", "vaf": "VAF median [%]",
+                "validation_vaf": "VAF<sub>val</sub> median [%]"}
         cols.update({p: f"{SYMBOL.get(p, html.escape(p))} [{UNITS.get(p, '')}] median [IQR]" for p in params})
+        n_out = int(lo["left_out"].sum()) if len(lo) else 0
         out += ["<h2 id='methods'>Method comparison (Paper II Figs. 9–10)</h2>",
-                html_table(mc, cols, left=("condition", "method") + tuple(params))]
+                f"<p class='meta'>Good fits only (verdict, see the subject reports): {n_out} of "
+                f"{int(lo['fits'].sum()) if len(lo) else 0} fits with an estimate were left out of this table, "
+                "the box plots and the parameter statistics; which and why:</p>",
+                html_table(lo, {"condition": "condition", "method": "method", "fits": "fits", "good": "good",
+                                "left_out": "left out", "why": "reasons (count)"},
+                           left=("condition", "method", "why")),
+                html_table(mc, cols, left=("condition", "method") + tuple(params)) if len(mc) else
+                "<p class='warn'>No good fits: no method comparison.</p>"]
         canon = list(SYMBOL)
         pnames = sorted((c[2:] for c in fits.columns if c.startswith("p_")),
                         key=lambda n: canon.index(n) if n in canon else len(canon))
-        ok = fits[fits["status"] == "ok"]
-        for cond in dict.fromkeys(ok["condition"]):
-            out.append(_img(figure_png(cohort_box_figure(fits, cond, pnames)), f"estimates {cond}"))
+        good = good_fits(fits)
+        for cond in dict.fromkeys(good["condition"]):
+            out.append(_img(figure_png(cohort_box_figure(good, cond, pnames)), f"estimates {cond} (good fits)"))
     if len(dfs):
         cd = cohort_dfs(dfs)
         out.append("<h2 id='dfs'>Cohort-average describing functions</h2>")
@@ -209,11 +255,15 @@ def cohort_report(tables: Mapping[str, pd.DataFrame], status: pd.DataFrame) -> s
         for cond in dict.fromkeys(fits["condition"]):
             sub = ok[ok["condition"] == cond].sort_values(["method", "subject"])
             pcols = [c for c in pn if sub[c].notna().any()]
-            cols = {"subject": "subject", "method": "method", "vaf": "VAF [%]"}
+            if "verdict" in sub:
+                sub = sub.assign(verdict_html=[verdict_cell(v, r) for v, r in zip(sub["verdict"], sub["reasons"])])
+            cols = {"subject": "subject", "method": "method", "verdict_html": "verdict", "vaf": "VAF [%]",
+                    "validation_vaf": "VAF<sub>val</sub> [%]"}
             cols.update({c: f"{SYMBOL.get(c[2:], html.escape(c[2:]))} [{UNITS.get(c[2:], '')}]" for c in pcols})
             cols["at_bound"] = "at bound"
             out.append(f"<details{' open' if cond == next(iter(dict.fromkeys(fits['condition']))) else ''}>"
-                       f"<summary>{html.escape(cond)}: parameters and VAF per subject</summary>" +
-                       html_table(sub, cols, left=("subject", "method", "at_bound")) + "</details>")
+                       f"<summary>{html.escape(cond)}: parameters, VAF and verdict per subject (all fits)</summary>" +
+                       html_table(sub, cols, left=("subject", "method", "verdict_html", "at_bound"),
+                                  raw=("verdict_html",)) + "</details>")
     out.append("</body></html>")
     return "\n".join(out)

@@ -36,12 +36,23 @@ def _style(ax) -> None:
     ax.grid(True, which="both", alpha=0.3, lw=0.5)
 
 
-def _model_curves(c: "ConditionResult", w: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+def _responses(plant, model, th: np.ndarray, w: np.ndarray) -> dict[str, np.ndarray]:
+    """The panel responses of the fitted loop at ``w`` (rad/s)."""
+    H_ce = plant.freqresp(w)
+    H_ot, H_ox = model.H_ot(w, th), model.H_ox(w, th)
+    L = 1 + H_ce * H_ox
+    return {"H_ot": H_ot, "H_ox": H_ox, "H_cl_t": H_ce * H_ot / L, "H_cl_d": H_ce / L}
+
+
+def _model_curves(c: "ConditionResult", w: np.ndarray) -> dict[str, dict[str, object]]:
+    """Per fitted method: its responses at ``w``, the function giving them at any ω, and
+    the jackknife band of each response when the fit has fold fits (None otherwise)."""
+    from hoid.identify.resampling import response_band
+
     fd = c.data
     model = getattr(c, "operator", None)
     if model is None:  # no operator model for this plant: data only
         return {}
-    H_ce = fd.plant.freqresp(w)
     out = {}
     for f in c.fits:
         if f.status != "ok" or f.result is None:
@@ -50,9 +61,16 @@ def _model_curves(c: "ConditionResult", w: np.ndarray) -> dict[str, dict[str, np
             th = model.vector({k: float(v) for k, v in f.result.params.items()})
         except (ValueError, KeyError):
             continue
-        H_ot, H_ox = model.H_ot(w, th), model.H_ox(w, th)
-        L = 1 + H_ce * H_ox
-        out[f.method] = {"H_ot": H_ot, "H_ox": H_ox, "H_cl_t": H_ce * H_ot / L, "H_cl_d": H_ce / L}
+        at = (lambda om, th=th: _responses(fd.plant, model, th, om))
+        curves = at(w)
+        bands = {}
+        q = float((f.result.extra or {}).get("interval_quantile", np.nan))
+        if f.folds is not None and f.result.uncertainty_method == "jackknife" and np.isfinite(q):
+            for name in curves:
+                fn = (lambda p, name=name: _responses(fd.plant, model, model.vector(
+                    {k: float(v) for k, v in p.items()}), w)[name])
+                bands[name] = response_band(f.folds, fn, curves[name], q)
+        out[f.method] = {"curves": curves, "at": at, "bands": bands}
     return out
 
 
@@ -89,16 +107,22 @@ def bode_pngs(c: "ConditionResult", methods: Sequence[str | None], dpi: int = DP
 
 
 def _bode(c: "ConditionResult", methods: list, dpi: int | None):
-    """Bode plots of the measured DFs and one fit (or none).
+    """Bode plots of the measured DFs and one fit (or none), and the residual.
 
     Measured: run-averaged DF (filled markers; hollow = extrapolated end points of the
     multi-loop FC method) and each run's DF (small grey dots, the spread over runs).
     The model curve of ``method`` is drawn over the measured band only (0.8× lowest to
-    1.25× highest frequency), its phase shifted by whole turns onto the data.
+    1.25× highest frequency), its phase shifted by whole turns onto the data, with its
+    95 % confidence band (shaded: the jackknife band over the leave-one-run-out fits,
+    :func:`hoid.identify.resampling.response_band`).  Bottom row: the residual
+    |measured − model| per measured frequency relative to |measured|, beside twice the
+    standard error of the run mean (grey: the measurement's own scatter, so a residual
+    far above it is where the model fails).
     """
     d = c.dfs
     panels = bode_panels(c)
-    fig, axes = plt.subplots(2, len(panels), figsize=(PAGE_WIDTH_IN, 5.6), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(3, len(panels), figsize=(PAGE_WIDTH_IN, 7.6), sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [1.0, 1.0, 0.7]})
     w_all = np.concatenate([c.data.omega_t, c.data.omega_d])
     w = np.geomspace(w_all.min() * 0.8, w_all.max() * 1.25, 300)
     curves = _model_curves(c, w) if any(methods) else {}
@@ -139,8 +163,18 @@ def _bode(c: "ConditionResult", methods: list, dpi: int | None):
                 if mask.any():
                     ap.semilogx(om[mask], ph[mask], mk, ms=6, mec=col, mfc=fc, zorder=3)
         phase_data.append((om_c, ph_c))
+        ar = axes[2, j]
+        for key, where in sets:
+            H, pr = d.values[key], d.per_run.get(key)
+            if pr is not None and len(pr) > 1:
+                # standard error of the run mean of the complex DF
+                se = np.sqrt(np.sum(np.abs(pr - pr.mean(axis=0)) ** 2, axis=0) / (len(pr) - 1) / len(pr))
+                ar.semilogx(d.omega[key], 100 * 2 * se / np.abs(H), "_", ms=9, mew=1.5, color="0.55", zorder=2,
+                            label="2 SE of the run mean" if j == 0 and where == sets[0][1] else None)
+        ar.set_yscale("log")
+        ar.set_xlabel(r"$\omega$ [rad/s]")
+        _style(ar)
         am.set_title(title)
-        ap.set_xlabel(r"$\omega$ [rad/s]")
         lo, hi = np.nanmin(ph_c), np.nanmax(ph_c)
         ap.set_ylim(lo - 0.15 * (hi - lo) - 20, hi + 0.15 * (hi - lo) + 20)
         mags = np.abs(np.concatenate([h for h, _ in ph_all]))
@@ -151,29 +185,46 @@ def _bode(c: "ConditionResult", methods: list, dpi: int | None):
         _style(ap)
     axes[0, 0].set_ylabel("magnitude [-]")
     axes[1, 0].set_ylabel("phase [deg]")
+    axes[2, 0].set_ylabel("|meas − model|/|meas| [%]")
     pngs = []
     for method in methods:
         cv_m = curves.get(method) if method else None
         added = []
         if cv_m is not None:
             col = METHOD_COLORS.get(method, "k")
-            for j, (name, _, _) in enumerate(panels):
-                am, ap = axes[0, j], axes[1, j]
+            for j, (name, _, sets) in enumerate(panels):
+                am, ap, ar = axes[0, j], axes[1, j], axes[2, j]
                 om_c, ph_c = phase_data[j]
-                added += am.loglog(w, np.abs(cv_m[name]), "-", lw=1.6, color=col, label=f"{method} fit", zorder=4)
-                mph = np.degrees(np.unwrap(np.angle(cv_m[name])))
+                cv = cv_m["curves"][name]
+                added += am.loglog(w, np.abs(cv), "-", lw=1.6, color=col, label=f"{method} fit", zorder=4)
+                mph = np.degrees(np.unwrap(np.angle(cv)))
                 # whole-turn shift onto the data (median over the measured points)
                 shift = 360.0 * np.round(np.median(np.interp(om_c, w, mph) - ph_c) / 360.0)
                 added += ap.semilogx(w, mph - shift, "-", lw=1.6, color=col, zorder=4)
+                band = cv_m["bands"].get(name)
+                if band is not None:
+                    m_lo, m_hi, p_lo, p_hi = band
+                    added.append(am.fill_between(w, m_lo, m_hi, color=col, alpha=0.22, lw=0, zorder=3.5,
+                                                 label="95 % band (jackknife)"))
+                    added.append(ap.fill_between(w, mph - shift + p_lo, mph - shift + p_hi, color=col,
+                                                 alpha=0.22, lw=0, zorder=3.5))
+                for key, where in sets:
+                    om, H = d.omega[key], d.values[key]
+                    res = np.abs(H - cv_m["at"](om)[name]) / np.abs(H)
+                    added += ar.semilogx(om, 100 * res, _MEAS[where][0], ms=5, color=col, zorder=4,
+                                         label=f"{method} residual" if j == 0 and where == sets[0][1] else None)
         handles, labels = [], []
-        for ax in axes[0]:
+        for ax in list(axes[0]) + [axes[2, 0]]:
             for h, lab in zip(*ax.get_legend_handles_labels()):
                 if lab not in labels:
                     handles.append(h)
                     labels.append(lab)
         leg = fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), frameon=False)
+        fm = next((f for f in c.fits if f.method == method), None)
+        vd = getattr(fm, "verdict", None)
         title = fig.suptitle(f"{c.condition}: measured describing functions" +
-                             (f" and the {method} fit" if method else ""))
+                             (f" and the {method} fit" if method else "") +
+                             (f" — {vd.text}" if vd is not None and vd.verdict != "good" else ""))
         if not pngs:  # the layout once: the fits change neither labels nor limits
             fig.tight_layout(rect=(0, 0.07, 1, 0.97))
         if dpi is None:

@@ -13,6 +13,7 @@ runs support best (highest validation VAF).
 from __future__ import annotations
 
 import argparse
+import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -70,6 +71,7 @@ def check_fit(fit, fd_fit, fd_full, options: Mapping[str, Any], check: FitCheck 
         fit.verdict = judge(None, vaf=float("nan"), error=fit.message)
         return fit
     folds = None
+    t0 = time.perf_counter()
     if check.folds and fd_fit.per_run is not None and fd_fit.n_runs >= min_runs():
         try:
             folds = leave_one_out_fits(fit.method, fd_fit, fit.result, options, vaf_data=fd_full,
@@ -78,6 +80,7 @@ def check_fit(fit, fd_fit, fd_full, options: Mapping[str, Any], check: FitCheck 
             fit.message = (fit.message + "; " if fit.message else "") + f"fold fits failed: {exc}"
     fit.result = with_uncertainty(fit.result, folds, estimator=check.estimator)
     fit.folds = folds
+    fit.fold_time = time.perf_counter() - t0
     if folds is not None:
         fit.validation_vaf, fit.reference_vaf = folds.validation, folds.reference
     fit.verdict = judge(fit.result, vaf=fit.vaf_forcing, validation_vaf=fit.validation_vaf,

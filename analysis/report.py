@@ -16,7 +16,8 @@ from hoid.provenance import software, utc_now
 if TYPE_CHECKING:  # pragma: no cover
     from analysis.subject import SubjectResult
 
-__all__ = ["subject_report", "figure_png", "provenance", "fmt", "html_table", "page_head", "mcruer_note"]
+__all__ = ["subject_report", "figure_png", "provenance", "fmt", "html_table", "page_head", "mcruer_note",
+           "verdict_cell"]
 
 _CSS = """
 body{font-family:-apple-system,'Segoe UI',Helvetica,Arial,sans-serif;margin:2em auto;max-width:1180px;
@@ -29,7 +30,10 @@ th,td{border:1px solid #ccd;padding:.25em .55em;text-align:right}
 th{background:#eef3f8} td.l,th.l{text-align:left}
 tr:nth-child(even) td{background:#fafbfd}
 img{max-width:100%;border:1px solid #eee;margin:.4em 0}
-td.bound{background:#fdebd0 !important;font-weight:bold} .toc{font-size:.9em;columns:2}
+td.bound{background:#fdebd0 !important;font-weight:bold} td.unid{background:#f5d0d0 !important;font-style:italic}
+tr.doubtful td{background:#fff6e5} tr.failed td{background:#fbe3e3} td.verdict{text-align:left;white-space:normal;max-width:16em}
+.v-good{color:#1e8449;font-weight:bold} .v-doubtful{color:#b9770e;font-weight:bold} .v-failed{color:#b03a2e;font-weight:bold}
+.best{background:#e8f6ef;border-left:3px solid #1e8449;padding:.3em .8em} .toc{font-size:.9em;columns:2}
 .tabs label{display:inline-block;padding:.2em .7em;margin:0 .2em .2em 0;border:1px solid #ccd;border-radius:3px;
 cursor:pointer;font-size:.85em;background:#f4f6f8} .tabs input{display:none} .tabs .tab{display:none}
 details{margin:.5em 0} summary{cursor:pointer;font-weight:bold}
@@ -132,8 +136,33 @@ noise ratio per run, then averaged. Open loops: target X/E at ω<sub>t</sub>, di
 the forcing function's own spectrum (an output-equivalent disturbance without its inverse-plant shaping).
 VAF: Paper II Eq. 15 on the run-averaged U at ω<sub>t</sub>∪ω<sub>d</sub> (VAF<sub>all</sub>
 adds the remnant frequencies up to the highest forcing frequency). {mcruer_note()}. Spread: Paper II Eqs. 10–11.
-Parameter cells: estimate ± standard error where the method gives one (column "uncertainty": how it was
-obtained, – where none); orange cells: on or within 1 % of a bound.</div>"""
+Parameter cells: estimate and its 95 % interval [low, high] (column "uncertainty": the estimator — jackknife
+over the runs, each run left out once, Student's t quantile; – where none); orange cells: on or within 1 % of a
+bound; red italic cells: unidentified (interval wider than the estimate). VAF<sub>val</sub>: mean VAF of each
+leave-one-run-out fit on the run it did not see, beside VAF<sub>ref</sub>, the all-runs fit on the same single
+runs. {_verdict_note(res)}</div>"""
+
+
+def _verdict_note(res: "SubjectResult") -> str:
+    """What the verdict means, with the thresholds the analysis used."""
+    from hoid.identify.verdict import DEFAULT_THRESHOLDS
+
+    t = {**DEFAULT_THRESHOLDS.to_dict(), **(res.meta.get("fit_check") or {})}
+    return ("<b>Verdict</b> (hoid.identify.verdict): <i>good</i> only without any reason; <i>doubtful</i> with "
+            "at_bound:&lt;p&gt; (on a bound), unidentified:&lt;p&gt; (interval half-width above "
+            f"{fmt(t['max_halfwidth_ratio'])}× |estimate|), no_interval, low_vaf (VAF below {fmt(t['min_vaf'])} %), "
+            f"validation_drop (VAF<sub>val</sub> more than {fmt(t['max_validation_drop'])} points below "
+            "VAF<sub>ref</sub>), optimiser (no convergence); <i>failed</i>: error, non_finite, negative_vaf. "
+            "Doubtful and failed fits are shown, marked, and left out of cohort statistics.")
+
+
+def verdict_cell(verdict: Any, reasons: Any) -> str:
+    """HTML of a verdict and its reasons (reasons on their own lines)."""
+    v = str(verdict) if isinstance(verdict, str) and verdict else "–"
+    rs = [x for x in str(reasons or "").split(",") if x and x != "nan"]
+    mark = {"good": "✓ ", "doubtful": "⚠ ", "failed": "✗ "}.get(v, "")
+    return (f"<span class='v-{html.escape(v)}'>{mark}{html.escape(v)}</span>" +
+            "".join(f"<br><small>{html.escape(x)}</small>" for x in rs))
 
 
 def _issues(issues: pd.DataFrame) -> str:
@@ -175,34 +204,56 @@ def _params(fits: pd.DataFrame) -> list[str]:
 
 
 def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
-    """Parameters ± standard error (orange: at a bound), VAF, fitted margins, time."""
+    """Verdict, parameters with their 95 % interval (orange: at a bound; red: unidentified),
+    VAF beside the held-out VAF, fitted margins, time; doubtful and failed rows tinted."""
     params = _params(sub)
-    head = ["method", "status"] + [f"{SYMBOL.get(n, html.escape(n))} [{UNITS.get(n, '')}]" for n in params] + \
-        ["uncertainty", "VAF [%]", "VAF<sub>all</sub> [%]", "ω<sub>c,t</sub> [rad/s]", "φ<sub>m,t</sub> [deg]",
-         "ω<sub>c,d</sub> [rad/s]", "φ<sub>m,d</sub> [deg]", "time [s]"]
+    head = ["method", "verdict"] + [f"{SYMBOL.get(n, html.escape(n))} [{UNITS.get(n, '')}]" for n in params] + \
+        ["uncertainty", "VAF [%]", "VAF<sub>val</sub> [%]", "VAF<sub>ref</sub> [%]", "VAF<sub>all</sub> [%]",
+         "ω<sub>c,t</sub> [rad/s]", "φ<sub>m,t</sub> [deg]", "ω<sub>c,d</sub> [rad/s]", "φ<sub>m,d</sub> [deg]",
+         "time [s]"]
     rows = []
     for _, r in sub.iterrows():
         bound = set(str(r.get("at_bound") or "").split(",")) - {""}
-        cells = [f"<td class='l'>{html.escape(str(r['method']))}</td>", f"<td class='l'>{html.escape(str(r['status']))}</td>"]
+        reasons = [x for x in str(r.get("reasons") or "").split(",") if x and x != "nan"]
+        unid = {x.split(":", 1)[1] for x in reasons if x.startswith("unidentified:")}
+        verdict = str(r.get("verdict") or "")
+        best = " <b title='best supported by the held-out runs'>★</b>" if bool(r.get("best_on_held_out", False)) else ""
+        cells = [f"<td class='l'>{html.escape(str(r['method']))}{best}</td>",
+                 f"<td class='verdict'>{verdict_cell(verdict or r['status'], r.get('reasons'))}</td>"]
         for n in params:
-            v, se = r.get(f"p_{n}", np.nan), r.get(f"se_{n}", np.nan)
+            v, lo, hi = r.get(f"p_{n}", np.nan), r.get(f"ci_low_{n}", np.nan), r.get(f"ci_high_{n}", np.nan)
             txt = fmt(v) if pd.notna(v) else "–"
-            if pd.notna(v) and pd.notna(se):
-                txt += f" ± {fmt(se)}"
-            cls = " class='bound' title='on or within 1 % of a bound'" if n in bound else ""
+            if pd.notna(v) and pd.notna(lo) and pd.notna(hi):
+                txt += f" <small>[{fmt(lo)}, {fmt(hi)}]</small>"
+            elif pd.notna(v) and r["status"] == "ok":
+                txt += " <small>(on bound)</small>" if n in bound else " <small>(no interval)</small>"
+            cls = (" class='bound' title='on or within 1 % of a bound'" if n in bound else
+                   " class='unid' title='unidentified: interval wider than the estimate'" if n in unid else "")
             cells.append(f"<td{cls}>{txt}</td>")
         um = r.get("uncertainty_method")
         cells.append(f"<td class='l'>{html.escape(str(um)) if isinstance(um, str) and um else '–'}</td>")
-        for c in ("vaf", "vaf_all", "fit_t_omega_c", "fit_t_phase_margin", "fit_d_omega_c", "fit_d_phase_margin",
-                  "wall_time"):
+        for c in ("vaf", "validation_vaf", "validation_ref_vaf", "vaf_all", "fit_t_omega_c", "fit_t_phase_margin",
+                  "fit_d_omega_c", "fit_d_phase_margin", "wall_time"):
             cells.append(f"<td>{fmt(r.get(c, np.nan)) if r['status'] == 'ok' else '–'}</td>")
-        rows.append("<tr>" + "".join(cells) + "</tr>")
+        tr = f" class='{verdict}'" if verdict in ("doubtful", "failed") else ""
+        rows.append(f"<tr{tr}>" + "".join(cells) + "</tr>")
     if true:
         cells = ["<td class='l'><b>true</b></td>", "<td class='l'>virtual operator</td>"]
         cells += [f"<td><b>{fmt(true[n])}</b></td>" if n in true else "<td>–</td>" for n in params]
-        cells += ["<td>–</td>"] * 8
+        cells += ["<td>–</td>"] * 10
         rows.append("<tr>" + "".join(cells) + "</tr>")
     return ("<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>" + "".join(rows) + "</table>")
+
+
+def _best_line(sub: pd.DataFrame, best: str) -> str:
+    """Which method the held-out runs support best, and how the verdicts fell."""
+    counts = sub["verdict"].value_counts() if "verdict" in sub else pd.Series(dtype=int)
+    tally = ", ".join(f"{int(counts[v])} {v}" for v in ("good", "doubtful", "failed") if v in counts) or "no fits"
+    if best:
+        row = sub[sub["method"] == best].iloc[0]
+        return (f"<p class='best'>Held-out runs support <b>{html.escape(best)}</b> best (VAF<sub>val</sub> "
+                f"{fmt(row['validation_vaf'])} %, highest among the good fits) · verdicts: {tally}</p>")
+    return f"<p class='best warn'>No good fit: no method is supported by the held-out runs · verdicts: {tally}</p>"
 
 
 def _bode_selector(c, methods_ok: list[str]) -> str:
@@ -291,7 +342,8 @@ def subject_report(res: "SubjectResult", tables: Mapping[str, pd.DataFrame] | No
         sub = fits[fits["condition"] == c.condition] if len(fits) else fits
         ok_methods: list[str] = []
         if len(sub):
-            out += ["<h3>Identification</h3>", _fit_table(sub, c.true_params)]
+            out += ["<h3>Identification</h3>", _best_line(sub, getattr(c, "best_on_held_out", "")),
+                    _fit_table(sub, c.true_params)]
             for _, r in sub[sub["status"] != "ok"].iterrows():
                 out.append(f"<p class='warn'>{html.escape(r['method'])}: {html.escape(r['status'])} — "
                            f"{html.escape(str(r['message'])[:300])}</p>")

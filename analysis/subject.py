@@ -67,6 +67,13 @@ class FitResult:
     margins_t: Crossover | None = None
     margins_d: Crossover | None = None
     wall_time: float = 0.0
+    #: the fit's verdict and reasons (:func:`analysis.fitcheck.check_fit`)
+    verdict: Any = None
+    #: the leave-one-run-out refits (:class:`hoid.identify.resampling.Folds`), None without
+    folds: Any = None
+    validation_vaf: float = float("nan")  # mean held-out VAF of the fold fits, ω_t ∪ ω_d, %
+    reference_vaf: float = float("nan")   # the all-runs fit on the same single runs, %
+    fold_time: float = 0.0                # s, the leave-one-run-out fits
 
 
 @dataclass
@@ -85,6 +92,8 @@ class ConditionResult:
     omega_i_t: float
     omega_i_d: float
     fits: list[FitResult] = field(default_factory=list)
+    #: the method whose good fit the held-out runs support best ("" if none)
+    best_on_held_out: str = ""
     files: list[str] = field(default_factory=list)
     #: quality record of each measurement run (status, timing; :func:`run_quality`)
     quality: list[dict[str, Any]] = field(default_factory=list)
@@ -139,7 +148,14 @@ def resolve_methods(methods: Sequence[str] | str | None) -> tuple[str, ...]:
 
 
 def _fit(fd_fit: FrequencyData, fd_full: FrequencyData, method: str,
-         options: Mapping[str, Any], model=None) -> FitResult:
+         options: Mapping[str, Any], model=None, fit_check=None) -> FitResult:
+    from analysis.fitcheck import check_fit
+
+    return check_fit(_fit_only(fd_fit, fd_full, method, options, model), fd_fit, fd_full, options, fit_check)
+
+
+def _fit_only(fd_fit: FrequencyData, fd_full: FrequencyData, method: str,
+              options: Mapping[str, Any], model=None) -> FitResult:
     from hoid.frequency.umethod import vaf_of
 
     t0 = time.perf_counter()
@@ -182,7 +198,7 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
                       interpolation: str = "linear", normalise: bool = True,
                       omega_max_fit: float | None = None,
                       files: Sequence[str] = (), progress: Progress | None = None,
-                      operator_model: str | None = None) -> ConditionResult:
+                      operator_model: str | None = None, fit_check=None) -> ConditionResult:
     """Analyse one condition's frequency data.
 
     Parameters
@@ -208,6 +224,8 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
         (default ``fd.meta["operator_model"]``).  A num/den plant equal to a gain, SI
         or DI is treated as that kind; for any other plant without a named model the
         methods are reported "not applicable" and the rest of the analysis still runs.
+    fit_check : analysis.fitcheck.FitCheck, optional
+        Interval estimator, fold fits and verdict thresholds (default ``FitCheck()``).
     """
     name = condition or str(fd.meta.get("condition", "condition"))
     from analysis.importing import canonical_plant
@@ -254,15 +272,24 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
     except (HoidError, ValueError) as exc:
         res.model = ""
         for m in names:
-            res.fits.append(FitResult(m, "not applicable", message=str(exc)))
+            res.fits.append(_fit_check_na(FitResult(m, "not applicable", message=str(exc))))
         return res
     res.model = repr(model)
     res.operator = model
     for m in names:
         if progress is not None:
             progress(f"{name}: {m}")
-        res.fits.append(_fit(fd_fit, fd, m, opts_all.get(m, {}), model))
+        res.fits.append(_fit(fd_fit, fd, m, opts_all.get(m, {}), model, fit_check))
+    from analysis.fitcheck import best_on_held_out
+
+    res.best_on_held_out = best_on_held_out(res.fits)
     return res
+
+
+def _fit_check_na(fit: FitResult) -> FitResult:
+    from analysis.fitcheck import check_fit
+
+    return check_fit(fit, None, None, {})
 
 
 def _true_params(meta: Mapping[str, Any]) -> dict[str, float]:
@@ -363,8 +390,11 @@ def analyse_runs(runs: SubjectRuns, *, progress: Progress | None = None, **kwarg
                 errors.append((gname, f"condition {gname!r}: {type(exc).__name__}: {exc}\n"
                                       f"{traceback.format_exc(limit=3)}"))
     methods = resolve_methods(kwargs.get("methods"))
+    from analysis.fitcheck import FitCheck
+
     return SubjectResult(runs.subject, conds, runs.skipped, errors, methods,
                          time.perf_counter() - t0, {"source": runs.source, "root": str(runs.root),
+                                                    "fit_check": (kwargs.get("fit_check") or FitCheck()).to_dict(),
                                                     "metadata_subjects": sorted(runs.metadata_subjects),
                                                     "session_order": runs.session_order,
                                                     "notes": notes,
@@ -386,7 +416,7 @@ def analyse_subject(folder: str | Path, *, include_incomplete: bool = False,
         Also use runs whose status is not ``complete``.
     **kwargs
         Passed to :func:`analyse_condition` (methods, method_options, interpolation,
-        normalise, omega_max_fit) and ``progress`` (a callable given one line per step).
+        normalise, omega_max_fit, fit_check) and ``progress`` (a callable given one line per step).
 
     Raises
     ------

@@ -6,8 +6,9 @@ Tables (one row per ...):
   σ²_ft + σ²_fd as in App. Fig. 7.1, ``var_e_*_norm``), noise ratio
   (mean and per-run std), measured crossover frequency (rad/s) and phase margin (deg)
   of the target and disturbance open loops, McRuer predictions, DF spreads μ_σ.
-* ``fits`` — (condition, method): status, cost, VAF (forcing frequencies and all),
-  crossover/phase margin of the fitted loops, run time, parameters (``p_<name>``).
+* ``fits`` — (condition, method): status, verdict and its reasons, cost, VAF (forcing
+  frequencies and all), validation VAF on held-out runs, crossover/phase margin of the
+  fitted loops, run time, parameters (``p_<name>``) with their intervals.
 * ``dfs`` — (condition, DF, frequency): value (re, im, magnitude, phase in deg), σ_k.
 * ``runs`` — (condition, run): file, noise ratio, variances of u and e.
 * ``quality`` — (condition, run file): status, missed/doubled steps, lateness (ms) and
@@ -15,9 +16,17 @@ Tables (one row per ...):
 * ``issues`` — files skipped or refused, conditions that failed, runs not averaged
   together because their forcing differs.
 
-Fits carry the identification result's uncertainty: ``se_<name>`` (standard error, same
-unit as the parameter), ``at_bound`` (comma-separated names on or within 1 % of a
-bound) and ``uncertainty_method``.
+Fits carry the identification result's uncertainty and verdict
+(:mod:`analysis.fitcheck`): ``verdict`` (good | doubtful | failed | not applicable) and
+``reasons`` (comma-separated, e.g. ``at_bound:tau_f,unidentified:K_e``); ``se_<name>``
+(standard error of the reported estimator, same unit as the parameter) with the 95 %
+interval ``ci_low_<name>``, ``ci_high_<name>`` (empty where there is none) and
+``uncertainty_method`` (``jackknife`` over the runs or ``gauss-newton``); ``se_gn_<name>``
+(the Gauss–Newton curvature error, kept beside it); ``at_bound``; ``validation_vaf`` (mean
+VAF of each leave-one-run-out fit on the run it did not see, %), ``validation_ref_vaf``
+(the all-runs fit on the same single runs, %), ``n_folds`` and ``best_on_held_out``
+(true for the method whose good fit the held-out runs support best in its condition;
+the summary names it in ``best_on_held_out``).
 """
 
 from __future__ import annotations
@@ -64,23 +73,33 @@ def subject_tables(res: "SubjectResult") -> dict[str, pd.DataFrame]:
             row[f"mcruer_{tag}_phase_margin"] = mc.get("phase_margin", float("nan"))
         row["mcruer_verified"] = bool(c.mcruer_t.get("verified", False))
         row["operator_model"] = c.model
+        row["best_on_held_out"] = getattr(c, "best_on_held_out", "")
         for n, s in c.dfs.spread.items():
             row[f"spread_{n}"] = s
         summary.append(row)
         for f in c.fits:
+            v = f.verdict
             r: dict[str, Any] = {"subject": res.subject, "condition": c.condition,
                                  "plant_kind": fd.plant.kind, "method": f.method,
-                                 "status": f.status, "message": f.message,
+                                 "status": f.status, "verdict": v.verdict if v else "",
+                                 "reasons": v.reason_text if v else "", "message": f.message,
                                  "cost": np.nan, "vaf": f.vaf_forcing, "vaf_all": f.vaf_all,
-                                 "wall_time": f.wall_time}
+                                 "validation_vaf": f.validation_vaf, "validation_ref_vaf": f.reference_vaf,
+                                 "n_folds": f.folds.n if f.folds is not None else 0,
+                                 "best_on_held_out": bool(f.method == getattr(c, "best_on_held_out", None)),
+                                 "wall_time": f.wall_time, "fold_wall_time": f.fold_time}
             if f.result is not None:
                 r["cost"] = float(f.result.cost)
                 r["nfev"] = int(f.result.nfev)
                 r["converged"] = bool(f.result.converged)
                 for k, v in f.result.params.items():
                     r[f"p_{k}"] = float(v)
+                ci = (f.result.extra or {}).get("interval", {})
+                gn = ((f.result.extra or {}).get("stderr_by") or {}).get("gauss-newton", {})
                 for k in f.result.params:
                     r[f"se_{k}"] = float(f.result.stderr.get(k, np.nan))
+                    r[f"ci_low_{k}"], r[f"ci_high_{k}"] = (float(x) for x in ci.get(k, (np.nan, np.nan)))
+                    r[f"se_gn_{k}"] = float(gn.get(k, np.nan))
                 r["at_bound"] = ",".join(f.result.at_bound)
                 r["uncertainty_method"] = f.result.uncertainty_method
             for tag, m in (("t", f.margins_t), ("d", f.margins_d)):

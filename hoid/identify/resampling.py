@@ -36,8 +36,8 @@ import numpy as np
 from hoid.errors import DataError
 
 __all__ = ["FOLD_STARTS", "LEVEL", "ESTIMATORS", "Folds", "leave_one_out", "held_out",
-           "fold_options", "leave_one_out_fits", "jackknife_stderr", "intervals",
-           "with_uncertainty", "min_runs"]
+           "fold_options", "leave_one_out_fits", "jackknife_spread", "jackknife_stderr", "quantile",
+           "intervals", "response_band", "with_uncertainty", "min_runs", "grid_variance"]
 
 #: Starts of a Nelder–Mead fold fit: the all-runs estimate plus this many minus one random.
 FOLD_STARTS = 5
@@ -223,16 +223,52 @@ def leave_one_out_fits(method: str, data, result, options: Mapping[str, Any] | N
     return Folds(method, names, est, val, ref, tuple(errors), shown)
 
 
+def jackknife_spread(samples) -> np.ndarray:
+    """``√((n − 1)/n · Σ_i (x_i − x̄)²)`` over the first axis of ``samples`` (the fold
+    values of any quantity: parameters, a model's log-magnitude or phase per frequency)."""
+    x = np.asarray(samples, dtype=float)
+    n = x.shape[0]
+    return np.sqrt((n - 1) / n * np.sum((x - x.mean(axis=0)) ** 2, axis=0))
+
+
 def jackknife_stderr(folds: Folds) -> dict[str, float]:
     """Jackknife standard errors from the fold estimates (module docstring); empty with
     fewer than :func:`min_runs` successful folds."""
     ok = np.all(np.isfinite(folds.estimates), axis=1)
-    est = folds.estimates[ok]
-    n = est.shape[0]
-    if n < min_runs():
+    if int(ok.sum()) < min_runs():
         return {}
-    se = np.sqrt((n - 1) / n * np.sum((est - est.mean(axis=0)) ** 2, axis=0))
-    return {k: float(v) for k, v in zip(folds.names, se)}
+    return {k: float(v) for k, v in zip(folds.names, jackknife_spread(folds.estimates[ok]))}
+
+
+def response_band(folds: Folds, response, centre: np.ndarray, q: float):
+    """The jackknife band of a model response over frequency.
+
+    ``response(params: mapping) -> complex array`` evaluates the response of one
+    parameter set; ``centre`` is that of the all-runs fit.  The jackknife spread of
+    ``log|H|`` and of the phase about the centre (degrees) at each frequency, times the
+    interval quantile ``q``, gives ``(mag_low, mag_high, phase_low_offset,
+    phase_high_offset)``; None with fewer than :func:`min_runs` folds.
+    """
+    ok = np.all(np.isfinite(folds.estimates), axis=1)
+    if int(ok.sum()) < min_runs():
+        return None
+    H = np.stack([np.asarray(response(dict(zip(folds.names, row))), complex) for row in folds.estimates[ok]])
+    centre = np.asarray(centre, complex)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dlog = np.log(np.abs(H) / np.abs(centre))
+        dph = np.degrees(np.angle(H / centre))
+    s_mag, s_ph = jackknife_spread(dlog), jackknife_spread(dph)
+    mag = np.abs(centre)
+    return mag * np.exp(-q * s_mag), mag * np.exp(q * s_mag), -q * s_ph, q * s_ph
+
+
+def grid_variance(low: float, high: float, n: int) -> float:
+    """Variance of the rounding error of an estimate restricted to a grid of ``n`` points
+    over [low, high] (SSID's candidate pool): uniform over ± half a step, ``Δ²/12``.
+    The folds of a grid method often land on the same grid point, so their spread alone
+    would claim a precision finer than the grid."""
+    step = (high - low) / (n - 1)
+    return step * step / 12.0
 
 
 def quantile(estimator: str, dof: int | None, level: float = LEVEL) -> float:
@@ -276,12 +312,19 @@ def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife
     gn = dict(extra.get("stderr_by", {}).get("gauss-newton", {})) or (
         dict(result.stderr) if result.uncertainty_method == "gauss-newton" else {})
     jk = jackknife_stderr(folds) if folds is not None else {}
+    grids = ((extra.get("pool") or {}).get("grids") or {}) if jk else {}
+    for k, g in grids.items():  # a grid estimate: add its rounding error (see grid_variance)
+        if k in jk and int(g[2]) > 1:
+            jk[k] = float(np.sqrt(jk[k] ** 2 + grid_variance(float(g[0]), float(g[1]), int(g[2]))))
     extra["stderr_by"] = {"gauss-newton": gn, "jackknife": jk}
     se = jk if estimator == "jackknife" else gn
     q = quantile(estimator, (folds.n - 1) if folds is not None else None, level)
     extra["interval_quantile"] = q if se else float("nan")
     extra["interval_level"] = level
-    extra["interval"] = {k: list(v) for k, v in intervals(result.params, se, q).items()}
+    # a parameter on a bound has no interval: there the estimate and its spread say more
+    # about the bound than about the operator
+    extra["interval"] = {k: list(v) for k, v in intervals(result.params, se, q).items()
+                         if k not in result.at_bound}
     if folds is not None:
         extra["folds"] = folds.to_dict()
     return dataclasses.replace(result, stderr=dict(se), uncertainty_method=estimator if se else "",

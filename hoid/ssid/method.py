@@ -164,29 +164,15 @@ def ssid(data, *, pool: CandidatePool | None = None, density: int | None = None,
 
 def _with_uncertainty(data, res: IdentificationResult, display: str) -> IdentificationResult:
     """Add the at-bound flags (against the pool's grid limits; K_f is found in closed
-    form and has none) and Gauss–Newton standard errors from the curvature of the
-    closed-loop cost Σ|X/F_t − H_cl,t(θ)|² at the grid optimum — the cost SSID minimises,
-    evaluated on the continuous model (:mod:`hoid.identify.uncertainty`).  The grid
-    optimum is not a stationary point of the continuous cost, so these errors describe
-    the local information of the data, not the grid's resolution."""
+    form and has none).  SSID reports no standard errors of its own: its optimum is a
+    grid point, not a stationary point of a continuous cost, so a curvature there has no
+    statistical meaning.  Its intervals come from run resampling (the jackknife over a
+    condition's runs, :mod:`hoid.identify.resampling`), or it has none."""
     from hoid.identify.uncertainty import at_bound
-    from hoid.models.operator import PreviewModel
-    from hoid.identify.cost import RowCost
-    from hoid.identify.rows import build_rows
-    from hoid.identify.uncertainty import curvature_stderr
 
     lims = {k: (float(v[0]), float(v[1])) for k, v in res.extra["pool"]["grids"].items()}
     flags = at_bound(dict(res.params), lims)
-    try:
-        model = PreviewModel(_plant_kind(data.plant), display)
-        cost = RowCost(model, build_rows("CLDF_t", data))
-        spec = model.spec.with_bounds({k: v for k, v in lims.items() if k in model.names and v[0] < v[1]})
-        se, dof = curvature_stderr(cost, model.vector(dict(res.params)), spec)
-    except (HoidError, KeyError, ValueError):
-        se, dof = {}, 0
-    extra = dict(res.extra, stderr_dof=dof)
-    return dataclasses.replace(res, at_bound=flags, stderr=se,
-                               uncertainty_method="gauss-newton" if se else "", extra=extra)
+    return dataclasses.replace(res, at_bound=flags, stderr={}, uncertainty_method="")
 
 
 def _vaf(data, res: IdentificationResult, display: str) -> float:

@@ -150,3 +150,20 @@ def test_fold_fits_give_the_jackknife_and_the_validation_vaf(noisy_si):
     assert gn.uncertainty_method == "gauss-newton" and gn.stderr == dict(res.stderr)
     none = with_uncertainty(res, None)
     assert none.stderr == {} and none.uncertainty_method == "" and none.extra["interval"] == {}
+
+
+def test_ssid_intervals_come_from_the_runs_and_include_the_grid_step(noisy_si):
+    from hoid.identify import get_method
+    from hoid.identify.resampling import grid_variance
+
+    data, _, _ = noisy_si
+    opts = {"density": 1, "progress": False, "parallel": False}
+    res = get_method("SSID")(data, **opts)
+    assert res.stderr == {}                      # nothing from a grid-point curvature
+    assert with_uncertainty(res, None).stderr == {}
+    folds = leave_one_out_fits("SSID", data, res, opts)
+    out = with_uncertainty(res, folds)
+    assert out.uncertainty_method == "jackknife"
+    for k, (lo, hi, n) in res.extra["pool"]["grids"].items():
+        if n > 1:   # never finer than the grid: at least the rounding error of one step
+            assert out.stderr[k] >= np.sqrt(grid_variance(lo, hi, n)) * (1 - 1e-12)

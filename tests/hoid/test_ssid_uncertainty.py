@@ -1,5 +1,6 @@
-"""SSID results say how sure they are: at-bound flags against the pool's limits and
-Gauss–Newton errors of the closed-loop cost; the τ_f grid ends at the preview shown."""
+"""SSID results say how sure they are: at-bound flags against the pool's limits, no
+curvature errors at a grid point (intervals come from run resampling); the τ_f grid ends
+at the preview shown."""
 
 import dataclasses
 
@@ -21,11 +22,8 @@ def test_ssid_flags_and_stderr(di):
     lims = {k: (v[0], v[1]) for k, v in r.extra["pool"]["grids"].items()}
     assert r.at_bound == at_bound(r.params, lims)
     assert "K_f" not in lims          # found in closed form: never flagged
-    assert r.uncertainty_method == "gauss-newton"
-    assert set(r.stderr) == set(r.params)
-    assert all(v > 0 for v in r.stderr.values())
-    # DI: 10 complex rows (20 real observations), 8 parameters
-    assert r.extra["stderr_dof"] == 12
+    # a grid optimum is no stationary point of a continuous cost: no curvature "errors"
+    assert r.uncertainty_method == "" and r.stderr == {}
 
 
 def test_ssid_look_ahead_grid_ends_at_the_preview(di):
