@@ -47,7 +47,7 @@ def _responses(plant, model, th: np.ndarray, w: np.ndarray) -> dict[str, np.ndar
 def _model_curves(c: "ConditionResult", w: np.ndarray) -> dict[str, dict[str, object]]:
     """Per fitted method: its responses at ``w``, the function giving them at any ω, and
     the jackknife band of each response when the fit has fold fits (None otherwise)."""
-    from hoid.identify.resampling import response_band
+    from hoid.identify.resampling import quantile, response_band
 
     fd = c.data
     model = getattr(c, "operator", None)
@@ -64,8 +64,10 @@ def _model_curves(c: "ConditionResult", w: np.ndarray) -> dict[str, dict[str, ob
         at = (lambda om, th=th: _responses(fd.plant, model, th, om))
         curves = at(w)
         bands = {}
-        q = float((f.result.extra or {}).get("interval_quantile", np.nan))
-        if f.folds is not None and f.result.uncertainty_method == "jackknife" and np.isfinite(q):
+        # the band is the jackknife over the runs (the fold fits) whichever estimator the
+        # table reports: only the folds give a whole curve's spread
+        q = quantile("jackknife", f.folds.n - 1) if f.folds is not None and f.folds.n >= 3 else np.nan
+        if np.isfinite(q):
             for name in curves:
                 fn = (lambda p, name=name: _responses(fd.plant, model, model.vector(
                     {k: float(v) for k, v in p.items()}), w)[name])
@@ -205,7 +207,7 @@ def _bode(c: "ConditionResult", methods: list, dpi: int | None):
                 if band is not None:
                     m_lo, m_hi, p_lo, p_hi = band
                     added.append(am.fill_between(w, m_lo, m_hi, color=col, alpha=0.22, lw=0, zorder=3.5,
-                                                 label="95 % band (jackknife)"))
+                                                 label="95 % band (jackknife over the runs)"))
                     added.append(ap.fill_between(w, mph - shift + p_lo, mph - shift + p_hi, color=col,
                                                  alpha=0.22, lw=0, zorder=3.5))
                 for key, where in sets:

@@ -19,6 +19,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from hoid.identify.calibrated import calibrated, default_estimator
 from hoid.identify.resampling import ESTIMATORS, FOLD_STARTS, leave_one_out_fits, min_runs, with_uncertainty
 from hoid.identify.verdict import DEFAULT_THRESHOLDS, Thresholds, Verdict, judge
 
@@ -31,10 +32,10 @@ class FitCheck:
 
     Attributes
     ----------
-    estimator : {"jackknife", "gauss-newton"}
-        Which standard errors and intervals are reported (both are computed; the
-        jackknife is the default because it is the one whose 95 % intervals reach
-        their coverage on simulated data, docs/identification.md).
+    estimator : {"auto", "jackknife", "gauss-newton", "combined"}
+        Which standard errors and intervals are reported (all are computed).  ``auto``:
+        per method the estimator whose 95 % intervals reached their coverage on the
+        studies' simulated data (:func:`hoid.identify.calibrated.default_estimator`).
     fold_starts : int
         Starts of a Nelder–Mead fold fit (:data:`hoid.identify.resampling.FOLD_STARTS`).
     folds : bool
@@ -43,7 +44,7 @@ class FitCheck:
         The verdict's thresholds.
     """
 
-    estimator: str = "jackknife"
+    estimator: str = "auto"
     fold_starts: int = FOLD_STARTS
     folds: bool = True
     thresholds: Thresholds = field(default_factory=lambda: DEFAULT_THRESHOLDS)
@@ -51,7 +52,7 @@ class FitCheck:
     def __post_init__(self) -> None:
         from hoid.errors import ParameterError, check_option
 
-        check_option("uncertainty estimator", self.estimator, ESTIMATORS)
+        check_option("uncertainty estimator", self.estimator, ("auto",) + ESTIMATORS)
         if isinstance(self.fold_starts, bool) or int(self.fold_starts) < 1:
             raise ParameterError(f"fold_starts={self.fold_starts!r} must be an integer >= 1")
 
@@ -78,13 +79,15 @@ def check_fit(fit, fd_fit, fd_full, options: Mapping[str, Any], check: FitCheck 
                                        fold_starts=check.fold_starts)
         except Exception as exc:  # noqa: BLE001 - the fit stays, without folds
             fit.message = (fit.message + "; " if fit.message else "") + f"fold fits failed: {exc}"
-    fit.result = with_uncertainty(fit.result, folds, estimator=check.estimator)
+    est = default_estimator(fit.method) if check.estimator == "auto" else check.estimator
+    fit.result = with_uncertainty(fit.result, folds, estimator=est)
     fit.folds = folds
     fit.fold_time = time.perf_counter() - t0
     if folds is not None:
         fit.validation_vaf, fit.reference_vaf = folds.validation, folds.reference
     fit.verdict = judge(fit.result, vaf=fit.vaf_forcing, validation_vaf=fit.validation_vaf,
-                        reference_vaf=fit.reference_vaf, thresholds=check.thresholds)
+                        reference_vaf=fit.reference_vaf, thresholds=check.thresholds,
+                        interval_calibrated=calibrated(fit.method, est))
     return fit
 
 
@@ -99,8 +102,10 @@ def add_options(p: argparse.ArgumentParser) -> None:
     """The fit-check options of ``analysis subject|batch|demo``."""
     d = DEFAULT_THRESHOLDS
     g = p.add_argument_group("fit checks (verdict, intervals, held-out validation)")
-    g.add_argument("--uncertainty", choices=list(ESTIMATORS), default="jackknife",
-                   help="estimator of the reported intervals (default: %(default)s over the runs)")
+    g.add_argument("--uncertainty", choices=["auto", *ESTIMATORS], default="auto",
+                   help="estimator of the reported intervals: jackknife over the runs, gauss-newton "
+                        "(curvature), combined, or auto = per method the one whose intervals reached "
+                        "their coverage on simulated data (default: %(default)s)")
     g.add_argument("--fold-starts", type=int, default=FOLD_STARTS,
                    help="Nelder-Mead starts of each leave-one-run-out fit (default: %(default)s)")
     g.add_argument("--no-folds", action="store_true",

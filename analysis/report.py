@@ -137,7 +137,8 @@ the forcing function's own spectrum (an output-equivalent disturbance without it
 VAF: Paper II Eq. 15 on the run-averaged U at ω<sub>t</sub>∪ω<sub>d</sub> (VAF<sub>all</sub>
 adds the remnant frequencies up to the highest forcing frequency). {mcruer_note()}. Spread: Paper II Eqs. 10–11.
 Parameter cells: estimate and its 95 % interval [low, high] (column "uncertainty": the estimator — jackknife
-over the runs, each run left out once, Student's t quantile; – where none); orange cells: on or within 1 % of a
+over the runs (each run left out once, Student's t quantile), Gauss–Newton curvature, or both combined — and how
+often its 95 % intervals covered the truth for this method on simulated data; – where none); orange cells: on or within 1 % of a
 bound; red italic cells: unidentified (interval wider than the estimate). VAF<sub>val</sub>: mean VAF of each
 leave-one-run-out fit on the run it did not see, beside VAF<sub>ref</sub>, the all-runs fit on the same single
 runs. {_verdict_note(res)}</div>"""
@@ -152,7 +153,8 @@ def _verdict_note(res: "SubjectResult") -> str:
             "at_bound:&lt;p&gt; (on a bound), unidentified:&lt;p&gt; (interval half-width above "
             f"{fmt(t['max_halfwidth_ratio'])}× |estimate|), no_interval, low_vaf (VAF below {fmt(t['min_vaf'])} %), "
             f"validation_drop (VAF<sub>val</sub> more than {fmt(t['max_validation_drop'])} points below "
-            "VAF<sub>ref</sub>), optimiser (no convergence); <i>failed</i>: error, non_finite, negative_vaf. "
+            "VAF<sub>ref</sub>), optimiser (no convergence), uncalibrated_interval (the method's intervals "
+            "covered the truth in under 90 % of simulated fits); <i>failed</i>: error, non_finite, negative_vaf. "
             "Doubtful and failed fits are shown, marked, and left out of cohort statistics.")
 
 
@@ -230,8 +232,7 @@ def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
             cls = (" class='bound' title='on or within 1 % of a bound'" if n in bound else
                    " class='unid' title='unidentified: interval wider than the estimate'" if n in unid else "")
             cells.append(f"<td{cls}>{txt}</td>")
-        um = r.get("uncertainty_method")
-        cells.append(f"<td class='l'>{html.escape(str(um)) if isinstance(um, str) and um else '–'}</td>")
+        cells.append(f"<td class='l'>{_uncertainty_cell(r['method'], r.get('uncertainty_method'))}</td>")
         for c in ("vaf", "validation_vaf", "validation_ref_vaf", "vaf_all", "fit_t_omega_c", "fit_t_phase_margin",
                   "fit_d_omega_c", "fit_d_phase_margin", "wall_time"):
             cells.append(f"<td>{fmt(r.get(c, np.nan)) if r['status'] == 'ok' else '–'}</td>")
@@ -243,6 +244,18 @@ def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
         cells += ["<td>–</td>"] * 10
         rows.append("<tr>" + "".join(cells) + "</tr>")
     return ("<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>" + "".join(rows) + "</table>")
+
+
+def _uncertainty_cell(method: str, estimator: Any) -> str:
+    """The estimator and its measured coverage for this method (hoid.identify.calibrated)."""
+    from hoid.identify.calibrated import coverage
+
+    if not isinstance(estimator, str) or not estimator:
+        return "–"
+    c = coverage(str(method), estimator)
+    note = f"{100 * c:.0f} % measured" if c is not None else "coverage not measured"
+    warn = " class='bad'" if c is not None and c < 0.90 else ""
+    return f"{html.escape(estimator)}<br><small{warn}>{note}</small>"
 
 
 def _best_line(sub: pd.DataFrame, best: str) -> str:

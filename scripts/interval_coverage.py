@@ -85,6 +85,15 @@ def table(args) -> int:
     for _, r in s.iterrows():
         print(f"| {r.method} | {r.estimator} | {r.intervals} | {r.covering} | {100 * r.coverage:.1f} % | "
               f"{100 * r.ci_low:.1f}–{100 * r.ci_high:.1f} % |")
+    # one row per fit: the held-out validation and the fit VAF behind the verdict thresholds
+    fits = df.drop_duplicates(["cell", "realisation", "method"])
+    drop = fits["reference_vaf"] - fits["validation_vaf"]
+    print("\n| method | fits | validation drop median | 99th percentile | share > 10 points | share VAF < 60 % |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for m, g in fits.assign(drop=drop).groupby("method", sort=False):
+        print(f"| {m} | {len(g)} | {g['drop'].median():.2f} | {g['drop'].quantile(0.99):.2f} | "
+              f"{100 * (g['drop'] > 10).mean():.1f} % | {100 * (g['vaf'] < 60).mean():.1f} % |")
+    by_plant.to_csv(out / "coverage_by_plant.csv", index=False)
     return 0
 
 

@@ -43,8 +43,9 @@ __all__ = ["FOLD_STARTS", "LEVEL", "ESTIMATORS", "Folds", "leave_one_out", "held
 FOLD_STARTS = 5
 #: Nominal coverage of the reported intervals.
 LEVEL = 0.95
-#: The uncertainty estimators: from the data's own scatter over runs, or from curvature.
-ESTIMATORS: tuple[str, ...] = ("jackknife", "gauss-newton")
+#: The uncertainty estimators: from the data's own scatter over runs, from the curvature
+#: of the cost, or both together (see :func:`with_uncertainty`).
+ESTIMATORS: tuple[str, ...] = ("jackknife", "gauss-newton", "combined")
 
 
 def min_runs() -> int:
@@ -278,7 +279,7 @@ def quantile(estimator: str, dof: int | None, level: float = LEVEL) -> float:
     from scipy import stats
 
     p = 0.5 + level / 2
-    if estimator == "jackknife":
+    if estimator in ("jackknife", "combined"):
         return float(stats.t.ppf(p, max(int(dof or 1), 1)))
     return float(stats.norm.ppf(p))
 
@@ -296,7 +297,14 @@ def intervals(params: Mapping[str, float], stderr: Mapping[str, float], q: float
 
 def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife",
                      level: float = LEVEL):
-    """``result`` with ``stderr`` from ``estimator`` and both estimators kept in ``extra``.
+    """``result`` with ``stderr`` from ``estimator`` and every estimator kept in ``extra``.
+
+    ``"combined"`` is ``√(se_gn² + se_jk²)`` with the jackknife's t quantile: the run
+    scatter cannot see an error the runs share (the remnant in the measured X that the U
+    and OLDF costs take as exact, an interpolation error), the curvature's residual
+    variance includes such misfit but assumes white residuals; their sum is the
+    conservative choice for the methods whose intervals under-cover with either alone
+    (docs/identification.md, "Interval coverage").
 
     ``extra["stderr_by"]`` maps each estimator to its standard errors, ``extra["interval"]``
     holds the reported ``level`` interval per parameter and ``extra["interval_quantile"]``
@@ -316,8 +324,9 @@ def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife
     for k, g in grids.items():  # a grid estimate: add its rounding error (see grid_variance)
         if k in jk and int(g[2]) > 1:
             jk[k] = float(np.sqrt(jk[k] ** 2 + grid_variance(float(g[0]), float(g[1]), int(g[2]))))
-    extra["stderr_by"] = {"gauss-newton": gn, "jackknife": jk}
-    se = jk if estimator == "jackknife" else gn
+    comb = {k: float(np.hypot(gn[k], jk[k])) for k in jk if k in gn} if jk and gn else {}
+    extra["stderr_by"] = {"gauss-newton": gn, "jackknife": jk, "combined": comb}
+    se = extra["stderr_by"][estimator]
     q = quantile(estimator, (folds.n - 1) if folds is not None else None, level)
     extra["interval_quantile"] = q if se else float("nan")
     extra["interval_level"] = level

@@ -37,6 +37,9 @@ Reasons (a fit with any of them is not ``good``)
   simulated data with the true model structure the drop stays below this in at least
   99 % of fits (docs/identification.md, "Validation on held-out runs").
 * ``optimiser`` — the Nelder–Mead search reported no convergence of its best start.
+* ``uncalibrated_interval`` — the method's reported intervals covered the truth in fewer
+  than 90 % of the simulated fits where they claim 95 % (:mod:`hoid.identify.calibrated`,
+  docs/identification.md): its parameters are less sure than any interval it can show.
 """
 
 from __future__ import annotations
@@ -130,7 +133,7 @@ def _finite(v: Any) -> bool:
 
 def judge(result, *, vaf: float, validation_vaf: float = float("nan"),
           reference_vaf: float = float("nan"), thresholds: Thresholds = DEFAULT_THRESHOLDS,
-          error: str = "") -> Verdict:
+          error: str = "", interval_calibrated: bool | None = None) -> Verdict:
     """The verdict on one fit.
 
     Parameters
@@ -145,6 +148,9 @@ def judge(result, *, vaf: float, validation_vaf: float = float("nan"),
     thresholds : Thresholds
     error : str
         The method's error message when it raised.
+    interval_calibrated : bool or None
+        Whether the reported estimator's intervals reach their coverage for this method
+        (:func:`hoid.identify.calibrated.calibrated`; None: not measured).
     """
     if result is None:
         return Verdict("failed", ("error",))
@@ -174,6 +180,8 @@ def judge(result, *, vaf: float, validation_vaf: float = float("nan"),
         reasons.append("validation_drop")
     if not bool(result.converged):
         reasons.append("optimiser")
+    if interval_calibrated is False and result.stderr:
+        reasons.append("uncalibrated_interval")
     return Verdict("doubtful" if reasons else "good", tuple(reasons))
 
 

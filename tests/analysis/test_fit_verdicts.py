@@ -18,7 +18,7 @@ from hoid.models.plants import single_integrator
 
 from tests.analysis.test_render import CHROMIUM, external_resources, render
 
-METHODS = "U2_td,CLDF_t"
+METHODS = "U2_td,CLDF_td"
 
 
 @pytest.fixture(scope="module")

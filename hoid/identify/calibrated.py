@@ -1,0 +1,65 @@
+"""Measured coverage of each method's 95 % intervals, and the default estimator it implies.
+
+The numbers are those of docs/identification.md, "Interval coverage" (made with
+``scripts/interval_coverage.py``: paper2 cells of the bentinck2020 protocol, SI and DI,
+NR 0.25, 0.5 and 0.75, parameters not at a bound).  :func:`default_estimator` picks per
+method:
+
+1. among the estimators whose measured coverage lies in the target 90–98 %, the one
+   closest to the nominal 95 %;
+2. else the least conservative of those above 98 % (wider than needed, still honest);
+3. else the one with the highest coverage, and :func:`calibrated` is False: the
+   verdict then calls every fit of that method ``doubtful`` with ``uncalibrated_interval``
+   (its intervals are narrower than they look, so its parameters are not shown as sure).
+
+Methods that were not measured (SSID: its candidate-pool search makes the Monte-Carlo
+run too long for the table) default to the jackknife, and :func:`calibrated` is None.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+__all__ = ["MEASURED", "TARGET", "coverage", "default_estimator", "calibrated"]
+
+#: Target coverage of a nominal 95 % interval.
+TARGET = (0.90, 0.98)
+
+#: method -> estimator -> (intervals covering the truth, intervals counted)
+MEASURED: Mapping[str, Mapping[str, tuple[int, int]]] = {
+    "CLDF_t": {"gauss-newton": (429, 480), "jackknife": (418, 480), "combined": (476, 480)},
+    "CLDF_td": {"gauss-newton": (368, 386), "jackknife": (352, 386), "combined": (386, 386)},
+    "OLDF": {"gauss-newton": (254, 415), "jackknife": (204, 415), "combined": (346, 415)},
+    "U1_t": {"gauss-newton": (350, 461), "jackknife": (305, 461), "combined": (429, 461)},
+    "U2_td": {"gauss-newton": (466, 524), "jackknife": (491, 524), "combined": (517, 524)},
+    "U1_n": {"gauss-newton": (189, 456), "jackknife": (183, 456), "combined": (298, 456)},
+    "U2_n": {"gauss-newton": (235, 491), "jackknife": (357, 491), "combined": (444, 491)},
+}
+
+
+def coverage(method: str, estimator: str) -> float | None:
+    """Measured coverage (fraction) of ``method``'s ``estimator`` intervals, None if not measured."""
+    k_n = MEASURED.get(method, {}).get(estimator)
+    return None if not k_n or not k_n[1] else k_n[0] / k_n[1]
+
+
+def default_estimator(method: str) -> str:
+    """The estimator reported by default for ``method`` (module docstring)."""
+    table = {e: coverage(method, e) for e in MEASURED.get(method, {})}
+    if not table:
+        return "jackknife"
+    lo, hi = TARGET
+    inside = [e for e, c in table.items() if lo <= c <= hi]
+    if inside:
+        return min(inside, key=lambda e: abs(table[e] - 0.95))
+    above = [e for e, c in table.items() if c > hi]
+    if above:
+        return min(above, key=lambda e: table[e])
+    return max(table, key=lambda e: table[e])
+
+
+def calibrated(method: str, estimator: str) -> bool | None:
+    """Whether ``method``'s ``estimator`` intervals reach at least the target's lower end
+    (None: not measured)."""
+    c = coverage(method, estimator)
+    return None if c is None else c >= TARGET[0]
