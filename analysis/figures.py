@@ -167,11 +167,11 @@ def _bode(c: "ConditionResult", methods: list, dpi: int | None):
         phase_data.append((om_c, ph_c))
         ar = axes[2, j]
         for key, where in sets:
-            H, pr = d.values[key], d.per_run.get(key)
+            om, H, _, pr = d.at_set(key, where)
             if pr is not None and len(pr) > 1:
                 # standard error of the run mean of the complex DF
                 se = np.sqrt(np.sum(np.abs(pr - pr.mean(axis=0)) ** 2, axis=0) / (len(pr) - 1) / len(pr))
-                ar.semilogx(d.omega[key], 100 * 2 * se / np.abs(H), "_", ms=9, mew=1.5, color="0.55", zorder=2,
+                ar.semilogx(om, 100 * 2 * se / np.abs(H), "_", ms=9, mew=1.5, color="0.55", zorder=2,
                             label="2 SE of the run mean" if j == 0 and where == sets[0][1] else None)
         ar.set_yscale("log")
         ar.set_xlabel(r"$\omega$ [rad/s]")
@@ -211,7 +211,7 @@ def _bode(c: "ConditionResult", methods: list, dpi: int | None):
                     added.append(ap.fill_between(w, mph - shift + p_lo, mph - shift + p_hi, color=col,
                                                  alpha=0.22, lw=0, zorder=3.5))
                 for key, where in sets:
-                    om, H = d.omega[key], d.values[key]
+                    om, H, _, _ = d.at_set(key, where)
                     res = np.abs(H - cv_m["at"](om)[name]) / np.abs(H)
                     added += ar.semilogx(om, 100 * res, _MEAS[where][0], ms=5, color=col, zorder=4,
                                          label=f"{method} residual" if j == 0 and where == sets[0][1] else None)

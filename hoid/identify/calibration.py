@@ -66,7 +66,7 @@ def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
         q_jk, q_gn = quantile("jackknife", folds.n - 1), quantile("gauss-newton", None)
         lims = {k: tuple(v) for k, v in (res.extra.get("bounds") or {}).items()}
         flagged = set(at_bound(dict(res.params), lims)) if lims else set(res.at_bound)
-        from hoid.nm.methods import vaf_of
+        from hoid.frequency.umethod import vaf_of
         from hoid.models.operator import model_for_plant
 
         model = model_for_plant(cell.plant, cell.preview_time)

@@ -164,7 +164,7 @@ def _model_of(data, options: Mapping[str, Any]):
 
 
 def _vaf(data, model, params: Mapping[str, float]) -> float:
-    from hoid.nm.methods import vaf_of
+    from hoid.frequency.umethod import vaf_of
 
     try:
         return float(vaf_of(data, model, model.vector({k: float(v) for k, v in params.items()}),

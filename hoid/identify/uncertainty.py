@@ -14,14 +14,11 @@ Two sources of a standard error, named in ``IdentificationResult.uncertainty_met
     independent residuals of equal variance (after the weights) and a cost that is
     locally quadratic; it is free (one Jacobian) and every method reports it.  A
     direction the data do not determine (singular ``JᵀJ``) gets an infinite error.
-``"jackknife"``
-    The spread of the estimates over the runs of a condition: the method is re-run on
-    the average of the runs without run i, for each i, and
-
-        se_j = √((n − 1)/n · Σ_i (θ̂_(i) − θ̄_(·))²).
-
-    No model of the noise is assumed, but it costs n further fits and needs the per-run
-    coefficients (:func:`jackknife`).
+``"jackknife"``, ``"combined"``
+    From the spread of the estimates over the runs of a condition (the method refitted
+    once per left-out run), alone or together with the curvature: the leave-one-run-out
+    fits live in :mod:`hoid.identify.resampling`, which also gives the held-out
+    validation VAF from the same fits.
 
 A parameter is *at a bound* when its estimate lies on, or within 1 % of the range from,
 a bound of the search space: the estimate then says more about the bound than about the
@@ -30,15 +27,11 @@ operator, and its standard error (from the curvature) is not a confidence statem
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from hoid.errors import DataError
-
-__all__ = ["AT_BOUND_FRACTION", "at_bound", "curvature_stderr", "gauss_newton_stderr", "jackknife",
-           "leave_one_out"]
+__all__ = ["AT_BOUND_FRACTION", "at_bound", "curvature_stderr", "gauss_newton_stderr"]
 
 #: Fraction of a parameter's range within which an estimate counts as "at the bound".
 AT_BOUND_FRACTION = 0.01
@@ -122,51 +115,6 @@ def gauss_newton_stderr(residuals: Callable[[np.ndarray], np.ndarray], theta: Se
             sg[loads] = np.inf
             se[good] = sg
     return {n: float(v) for n, v in zip(names, se)}, dof
-
-
-def leave_one_out(data, i: int):
-    """The condition average of ``data``'s runs without run ``i`` (a FrequencyData).
-
-    ``data.per_run`` holds the (phase-corrected) coefficients of every run, so the
-    leave-one-out average is their mean over the other runs.
-    """
-    from hoid.frequency.data import FrequencyData
-
-    if data.per_run is None or data.n_runs < 2:
-        raise DataError(f"the jackknife needs the per-run coefficients of >= 2 runs; these data "
-                        f"hold {data.n_runs} run(s){' without per-run coefficients' if data.per_run is None else ''}")
-    keep = np.arange(data.n_runs) != int(i)
-    per = {s: {sig: v[keep] for sig, v in d.items()} for s, d in data.per_run.items()}
-    coefs = {s: {sig: v.mean(axis=0) for sig, v in d.items()} for s, d in per.items()}
-    return FrequencyData(data.k, coefs, data.base_period, data.plant, data.preview_time,
-                         data.n_runs - 1, per, dict(data.meta))
-
-
-def jackknife(method: str, data, **options):
-    """Identify ``method`` on ``data`` and attach jackknife standard errors over its runs.
-
-    The method runs once on all runs (the estimate) and once per left-out run; the
-    returned result is the full-data result with ``stderr`` from the leave-one-out
-    spread and ``uncertainty_method = "jackknife"``; ``extra["jackknife_params"]`` lists
-    the leave-one-out estimates, ``extra["gauss_newton_stderr"]`` keeps the curvature
-    errors of the full fit.
-    """
-    from hoid.identify.registry import get_method
-
-    fn = get_method(method)
-    if data.per_run is None or data.n_runs < 2:
-        leave_one_out(data, 0)  # raises the explanatory DataError
-    full = fn(data, **options)
-    loo = [fn(leave_one_out(data, i), **options) for i in range(data.n_runs)]
-    names = list(full.params)
-    est = np.array([[r.params[n] for n in names] for r in loo])
-    n = est.shape[0]
-    se = np.sqrt((n - 1) / n * np.sum((est - est.mean(axis=0)) ** 2, axis=0))
-    extra = dict(full.extra)
-    extra["jackknife_params"] = [dict(zip(names, row.tolist())) for row in est]
-    extra["gauss_newton_stderr"] = dict(full.stderr)
-    return dataclasses.replace(full, stderr={k: float(v) for k, v in zip(names, se)},
-                               uncertainty_method="jackknife", extra=extra)
 
 
 def curvature_stderr(cost, theta, spec) -> tuple[dict[str, float], int]:

@@ -1,5 +1,6 @@
-"""How sure a fit is: at-bound flags, Gauss–Newton and jackknife standard errors, the
-task's bounds, and the no-polish default of the Nelder–Mead methods."""
+"""How sure a fit is: at-bound flags, Gauss–Newton standard errors, the task's bounds,
+and the no-polish default of the Nelder–Mead methods (the jackknife over runs:
+tests/hoid/test_fit_checks.py)."""
 
 import dataclasses
 
@@ -8,10 +9,9 @@ import pytest
 import statsmodels.api as sm
 from scipy import stats
 
-from hoid.errors import DataError
 from hoid.frequency.data import FrequencyData
 from hoid.identify.bounds import task_spec
-from hoid.identify.uncertainty import at_bound, gauss_newton_stderr, jackknife, leave_one_out
+from hoid.identify.uncertainty import at_bound, gauss_newton_stderr
 from hoid.models.operator import PreviewModel
 from hoid.nm.cost import Cost
 from hoid.identify.rows import build_rows
@@ -126,30 +126,6 @@ def test_gauss_newton_95_percent_interval_coverage_monte_carlo(clean_di):
     assert np.all(cover >= 0.85) and np.all(cover <= 1.0), dict(zip(model.names, cover))
     ratio = np.median(ses, axis=0) / np.std(est, axis=0, ddof=1)
     assert np.all(np.abs(ratio - 1) < 0.3), dict(zip(model.names, ratio))
-
-
-def test_jackknife_over_runs(clean_di):
-    # three "runs" of exact data with different noise: the jackknife re-fits each
-    # leave-one-out average and reports the spread formula sqrt((n-1)/n Σ(θ_i − θ̄)²)
-    rng = np.random.default_rng(5)
-    runs = [_with_u_noise(clean_di, 0.002, rng) for _ in range(3)]
-    per = {s: {sig: np.stack([r.coefs[s][sig] for r in runs]) for sig in runs[0].coefs[s]}
-           for s in runs[0].coefs}
-    coefs = {s: {sig: v.mean(axis=0) for sig, v in d.items()} for s, d in per.items()}
-    data = dataclasses.replace(clean_di, coefs=coefs, per_run=per, n_runs=3)
-    loo = leave_one_out(data, 1)
-    np.testing.assert_allclose(loo.coefs["t"]["u"], (runs[0].coefs["t"]["u"] + runs[2].coefs["t"]["u"]) / 2)
-    assert loo.n_runs == 2
-    truth = reference_case("DI")[1].mapping(reference_case("DI")[2])
-    opts = dict(x0=truth, xatol=1e-9, fatol=1e-15, maxiter=20000)
-    r = jackknife("U2_td", data, **opts)
-    assert r.uncertainty_method == "jackknife"
-    est = np.array([[p[n] for n in r.params] for p in r.extra["jackknife_params"]])
-    expect = np.sqrt(2 / 3 * np.sum((est - est.mean(axis=0)) ** 2, axis=0))
-    np.testing.assert_allclose([r.stderr[n] for n in r.params], expect, rtol=1e-12)
-    assert all(v > 0 for v in r.stderr.values()) and r.extra["gauss_newton_stderr"]
-    with pytest.raises(DataError, match="jackknife needs the per-run coefficients of >= 2 runs"):
-        jackknife("U2_td", clean_di)
 
 
 def test_polar_interpolation_reaches_oldf(clean_di):
