@@ -27,13 +27,13 @@ TARGET = (0.90, 0.98)
 
 #: method -> estimator -> (intervals covering the truth, intervals counted)
 MEASURED: Mapping[str, Mapping[str, tuple[int, int]]] = {
-    "CLDF_t": {"gauss-newton": (429, 480), "jackknife": (418, 480), "combined": (476, 480)},
-    "CLDF_td": {"gauss-newton": (368, 386), "jackknife": (352, 386), "combined": (386, 386)},
-    "OLDF": {"gauss-newton": (254, 415), "jackknife": (204, 415), "combined": (346, 415)},
-    "U1_t": {"gauss-newton": (350, 461), "jackknife": (305, 461), "combined": (429, 461)},
-    "U2_td": {"gauss-newton": (466, 524), "jackknife": (491, 524), "combined": (517, 524)},
-    "U1_n": {"gauss-newton": (189, 456), "jackknife": (183, 456), "combined": (298, 456)},
-    "U2_n": {"gauss-newton": (235, 491), "jackknife": (357, 491), "combined": (444, 491)},
+    "CLDF_t": {"gauss-newton": (1332, 1466), "jackknife": (1288, 1466), "combined": (1457, 1466)},
+    "CLDF_td": {"gauss-newton": (1123, 1175), "jackknife": (1091, 1175), "combined": (1174, 1175)},
+    "OLDF": {"gauss-newton": (788, 1259), "jackknife": (608, 1259), "combined": (1055, 1259)},
+    "U1_t": {"gauss-newton": (1043, 1393), "jackknife": (907, 1393), "combined": (1273, 1393)},
+    "U2_td": {"gauss-newton": (1420, 1614), "jackknife": (1490, 1614), "combined": (1597, 1614)},
+    "U1_n": {"gauss-newton": (546, 1401), "jackknife": (516, 1401), "combined": (895, 1401)},
+    "U2_n": {"gauss-newton": (731, 1510), "jackknife": (1101, 1510), "combined": (1377, 1510)},
 }
 
 

@@ -34,8 +34,10 @@ Reasons (a fit with any of them is not ``good``)
   left out; :mod:`hoid.identify.resampling`) is more than ``max_validation_drop`` = 10
   percentage points below the VAF of the all-runs fit on the same single runs: the fit
   follows the particular runs' noise rather than the operator.  On the studies'
-  simulated data with the true model structure the drop stays below this in at least
-  99 % of fits (docs/identification.md, "Validation on held-out runs").
+  simulated data (true model structure, NR 0.25–0.75) the drop of the U methods stays
+  below 5 points in 99 % of fits; it exceeds 10 points in 3 % of CLDF_t and 5 % of OLDF
+  fits and in 28 % of CLDF_td fits, nearly all on DI, where CLDF_td's fits fail in other
+  ways too (docs/identification.md, "The verdict").
 * ``optimiser`` — the Nelder–Mead search reported no convergence of its best start.
 * ``uncalibrated_interval`` — the method's reported intervals covered the truth in fewer
   than 90 % of the simulated fits where they claim 95 % (:mod:`hoid.identify.calibrated`,
