@@ -27,13 +27,13 @@ TARGET = (0.90, 0.98)
 
 #: method -> estimator -> (intervals covering the truth, intervals counted)
 MEASURED: Mapping[str, Mapping[str, tuple[int, int]]] = {
-    "CLDF_t": {"gauss-newton": (1332, 1466), "jackknife": (1288, 1466), "combined": (1457, 1466)},
-    "CLDF_td": {"gauss-newton": (1123, 1175), "jackknife": (1091, 1175), "combined": (1174, 1175)},
-    "OLDF": {"gauss-newton": (788, 1259), "jackknife": (608, 1259), "combined": (1055, 1259)},
-    "U1_t": {"gauss-newton": (1043, 1393), "jackknife": (907, 1393), "combined": (1273, 1393)},
-    "U2_td": {"gauss-newton": (1420, 1614), "jackknife": (1490, 1614), "combined": (1597, 1614)},
-    "U1_n": {"gauss-newton": (546, 1401), "jackknife": (516, 1401), "combined": (895, 1401)},
-    "U2_n": {"gauss-newton": (731, 1510), "jackknife": (1101, 1510), "combined": (1377, 1510)},
+    "CLDF_t": {"gauss-newton": (1454, 1599), "jackknife": (1399, 1599), "combined": (1589, 1599)},
+    "CLDF_td": {"gauss-newton": (1212, 1273), "jackknife": (1181, 1273), "combined": (1272, 1273)},
+    "OLDF": {"gauss-newton": (860, 1375), "jackknife": (658, 1375), "combined": (1152, 1375)},
+    "U1_t": {"gauss-newton": (1137, 1520), "jackknife": (981, 1520), "combined": (1389, 1520)},
+    "U2_td": {"gauss-newton": (1543, 1764), "jackknife": (1619, 1764), "combined": (1744, 1764)},
+    "U1_n": {"gauss-newton": (585, 1529), "jackknife": (564, 1529), "combined": (971, 1529)},
+    "U2_n": {"gauss-newton": (796, 1653), "jackknife": (1202, 1653), "combined": (1504, 1653)},
 }
 
 
