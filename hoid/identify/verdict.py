@@ -35,8 +35,8 @@ Reasons (a fit with any of them is not ``good``)
   percentage points below the VAF of the all-runs fit on the same single runs: the fit
   follows the particular runs' noise rather than the operator.  On the studies'
   simulated data (true model structure, NR 0.25–0.75) the drop of the U methods stays
-  below 5 points in 99 % of fits; it exceeds 10 points in 3 % of CLDF_t and 5 % of OLDF
-  fits and in 28 % of CLDF_td fits, nearly all on DI, where CLDF_td's fits fail in other
+  below 5 points in 99 % of fits; it exceeds 10 points in 3 % of CLDF_t and 4 % of OLDF
+  fits and in 29 % of CLDF_td fits, nearly all on DI, where CLDF_td's fits fail in other
   ways too (docs/identification.md, "The verdict").
 * ``optimiser`` — the Nelder–Mead search reported no convergence of its best start.
 * ``uncalibrated_interval`` — the method's reported intervals covered the truth in fewer
