@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from analysis.synth import PAPER2_THETA, SimCondition, write_simulated_subject
+from hoid.identify.calibrated import default_estimator
 from hoid.models.plants import single_integrator
 
 from tests.analysis.test_render import CHROMIUM, external_resources, render
@@ -52,7 +53,10 @@ def test_fits_csv_carries_verdict_reasons_validation_and_intervals(cohort):
                     "ci_low_K_e", "ci_high_K_e", "se_gn_K_e", "uncertainty_method", "best_on_held_out"):
             assert col in f, col
         assert set(f["verdict"]) <= {"good", "doubtful", "failed"}
-        assert (f["n_folds"] == 4).all() and (f["uncertainty_method"] == "jackknife").all()
+        assert (f["n_folds"] == 4).all()
+        # the estimator shown is the method's default: the one whose intervals reached their
+        # coverage on simulated data (hoid.identify.calibrated)
+        assert list(f["uncertainty_method"]) == [default_estimator(m) for m in f["method"]]
         # validation VAF: a percentage, below the all-runs fit's VAF on the same runs on average
         assert f["validation_vaf"].between(0, 100).all()
         assert (f["validation_vaf"] < f["validation_ref_vaf"]).all()
