@@ -262,7 +262,7 @@ def cohort_report(tables: Mapping[str, pd.DataFrame], status: pd.DataFrame) -> s
             cols.update({c: f"{SYMBOL.get(c[2:], html.escape(c[2:]))} [{UNITS.get(c[2:], '')}]" for c in pcols})
             cols["at_bound"] = "at bound"
             out.append(f"<details{' open' if cond == next(iter(dict.fromkeys(fits['condition']))) else ''}>"
-                       f"<summary>{html.escape(cond)}: parameters, VAF and verdict per subject (all fits)</summary>" +
+                       f"<summary>{html.escape(cond)}: parameters and VAF per subject, with each fit's verdict (all fits)</summary>" +
                        html_table(sub, cols, left=("subject", "method", "verdict_html", "at_bound"),
                                   raw=("verdict_html",)) + "</details>")
     out.append("</body></html>")

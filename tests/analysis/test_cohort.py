@@ -87,5 +87,12 @@ def test_cohort_report_of_three_subjects(tmp_path):
     assert "Cohort-average describing functions" in html
     assert "parameters and VAF per subject" in html
     assert "– ± –" not in html
-    assert len(re.findall(r"data:image/png;base64,", html)) >= 4
+    # one cohort-DF figure per condition, one estimates figure per condition with a good
+    # fit (2 runs per condition: no jackknife interval, so every fit is doubtful here)
+    import pandas as pd
+
+    fits = pd.read_parquet(tmp_path / "out" / COHORT_DIR / "fits.parquet")
+    n_good = fits.loc[fits["verdict"] == "good", "condition"].nunique()
+    assert len(re.findall(r"data:image/png;base64,", html)) == 2 + n_good
+    assert "were left out of this table" in html
     assert "http://" not in html and "https://" not in html
