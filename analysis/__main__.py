@@ -58,6 +58,9 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="operator equalisation to fit when the plant is not a gain, 1/s or 1/s^2: "
                         "a standard plant kind, gain, SI or DI (hoid.models.plants.OPERATOR_PLANT_KINDS; "
                         "default: the runs' metadata extra.operator_model)")
+    from analysis.fitcheck import add_options
+
+    add_options(p)  # interval estimator, fold fits, verdict thresholds
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -150,6 +153,9 @@ def _options(a) -> dict:
         from hoid.models.plants import OPERATOR_PLANT_KINDS
 
         opts["operator_model"] = check_option("--operator-model", a.operator_model, OPERATOR_PLANT_KINDS)
+    from analysis.fitcheck import from_args
+
+    opts["fit_check"] = from_args(a)
     return opts
 
 
