@@ -116,7 +116,7 @@ def test_report_of_a_plant_without_an_operator_model_and_bound_flags(tmp_path):
     standard errors shown where the result has them ("–" elsewhere)."""
     from dataclasses import replace
 
-    from analysis.report import subject_report
+    from analysis.report import fmt, subject_report
     from analysis.subject import FitResult, SubjectResult, analyse_condition
     from hoid.forcing import load_forcing
     from hoid.identify import IdentificationResult
@@ -131,8 +131,11 @@ def test_report_of_a_plant_without_an_operator_model_and_bound_flags(tmp_path):
     # a fitted SI condition with a result that carries flags and standard errors
     c2 = analyse_condition(replace(fd, plant=single_integrator(1.5)), condition="si", methods=["CLDF_t"])
     r = c2.fits[0].result
+    lo, hi = r.params["K_e"] - 0.0241, r.params["K_e"] + 0.0241
     c2.fits[0] = FitResult("CLDF_t", "ok", IdentificationResult(
         r.method, r.params, r.units, r.cost, at_bound=("tau_v",), stderr={"K_e": 0.0123},
-        uncertainty_method="jackknife"), vaf_forcing=99.0)
+        uncertainty_method="jackknife", extra={"interval": {"K_e": (lo, hi)}}), vaf_forcing=99.0)
     html2 = subject_report(SubjectResult("P1", [c2], methods=("CLDF_t",)))
-    assert "class='bound'" in html2 and "± 0.0123" in html2 and "jackknife" in html2
+    # the estimate on a bound is marked and has no interval; K_e shows its 95 % interval
+    assert "class='bound'" in html2 and "(on bound)" in html2 and "jackknife" in html2
+    assert f"[{fmt(lo)}, {fmt(hi)}]" in html2

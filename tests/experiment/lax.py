@@ -8,7 +8,7 @@ run fails however idle or busy the machine is (test_realtime_timing.py,
 test_timing_runs.py), and the benchmarks measure how well a machine keeps the slots.
 """
 
-LAX_TIMING = {"max_missed_steps": 1_000_000, "max_lateness_p99_ms": 1e9}
+LAX_TIMING = {"max_missed_steps": 1_000_000, "max_lateness_p99_ms": 10_000.0}  # the protocol's upper bound: 10 s
 
 
 def lax(spec):

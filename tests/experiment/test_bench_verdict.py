@@ -48,7 +48,7 @@ def test_bench_ready_with_limits_the_run_meets(tmp_path):
     # limits no run fails: the only possible reason left is the frame rate, so the verdict
     # is READY unless the window drew fewer than 30 frames/s -- and the exit status and
     # the JSON agree with the line either way
-    out = _bench(tmp_path, "max_missed_steps = 1000000\nmax_lateness_p99_ms = 1e9\n", "--json")
+    out = _bench(tmp_path, "max_missed_steps = 1000000\nmax_lateness_p99_ms = 10000.0\n", "--json")
     res = json.loads(out.stdout)
     assert out.returncode == (ExitCode.OK if res["ready"] else ExitCode.TIMING), out.stderr
     if res["ready"]:
