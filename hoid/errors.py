@@ -94,6 +94,7 @@ def in_range(name: str, lo: float, hi: float, unit: str = "", *,
                 f"{unit}".rstrip()) from None
 
     parse.__name__ = name  # argparse names the type in some messages
+    parse.integer = integer  # type: ignore[attr-defined]  # a count, for the CLI vocabulary checks
     return parse
 
 

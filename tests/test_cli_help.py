@@ -64,7 +64,8 @@ def test_shared_option_words(monkeypatch, package):
         for act in _options(monkeypatch, package, argv):
             opts = set(act.option_strings)
             if "--threads" in opts or "--workers" in opts:
-                assert act.type is int, (package, argv, opts)
+                # an int, or a bounded integer parser (hoid.errors.in_range)
+                assert act.type is int or getattr(act.type, "integer", False), (package, argv, opts)
             assert not opts & {"--no-progress", "--dask-workers", "--output"}, (package, argv, opts)
             if "--quiet" in opts:
                 assert isinstance(act, argparse._StoreTrueAction)

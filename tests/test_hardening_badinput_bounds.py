@@ -56,7 +56,7 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
         ("toml-deep-protocol", plan + [str(_deep_toml(tmp / "deep.toml"))], DATA,
          ["deep.toml", "nested deeper than 32 levels"]),
         ("toml-deep-config", sess + ["--protocol", "smoke", "--config",
-                                     str(_deep_toml(tmp / "deepcfg.toml"))], USAGE,
+                                     str(_deep_toml(tmp / "deepcfg.toml"))], DATA,
          ["config file", "deepcfg.toml", "nested deeper than 32"]),
         ("toml-deep-mapping", A + ["import", str(_deep_toml(tmp / "deepmap.toml")), "--out",
                                    str(tmp / "imp")], DATA,
@@ -95,7 +95,8 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
                               "inproc://x"], USAGE, ["--scheduler 'inproc://x'"]),
         ("batch-not-an-address", A + ["batch", str(V1), "--out", str(tmp / "b3"), "--scheduler",
                                       "not-an-address"], USAGE, ["not an address"]),
-        ("config-width-1e5", sess + ["--protocol", "smoke", "--config", str(_cfg(tmp))], USAGE,
+        # a lab config file is an input file: exit status 3 (docs/experiment.md)
+        ("config-width-1e5", sess + ["--protocol", "smoke", "--config", str(_cfg(tmp))], DATA,
          ["cfg.toml", "width_px=100000", "at most 16384 px"]),
         # --- replay
         ("replay-every-0", E + ["replay", str(FULL_RUN), "--render", str(tmp / "r.png"),
