@@ -187,7 +187,7 @@ def _subject_link(s: str) -> str:
 
 def cohort_report(tables: Mapping[str, pd.DataFrame], status: pd.DataFrame) -> str:
     """HTML report of a cohort (``tables``: the concatenated subject tables)."""
-    from analysis.figures import cohort_box_figure
+    from analysis.cohort_figures import cohort_box_figure
 
     summary, fits, dfs = (tables.get(k, pd.DataFrame()) for k in ("summary", "fits", "dfs"))
     prov = provenance()

@@ -84,7 +84,10 @@ def _main(capsys, module: str, *argv: str) -> tuple[int, str]:
     import importlib
 
     capsys.readouterr()
-    rc = importlib.import_module(f"{module}.__main__").main(list(argv))
+    try:
+        rc = importlib.import_module(f"{module}.__main__").main(list(argv))
+    except SystemExit as exc:  # argparse refuses a value: one line, exit status 2
+        rc = exc.code
     err = capsys.readouterr().err
     lines = [x for x in err.splitlines() if x.strip()]
     assert len(lines) == 1 and "Traceback" not in err, err
@@ -120,9 +123,9 @@ def test_plain_tcp_is_for_loopback_only_and_bad_values_are_usage_errors(tmp_path
          ["plain TCP is allowed to loopback only", "tls://10.0.0.5:8786"]),
         (["--scheduler", "not-an-address"], ["not an address"]),
         (["--scheduler", "inproc://x"], ["inproc://x"]),
-        (["--workers", "0"], ["--workers 0", "1..1024"]),
-        (["--workers", "100000"], ["--workers 100000", "1..1024"]),
-        (["--threads", "0"], ["--threads 0", "1..1024"]),
+        (["--workers", "0"], ["--workers 0", "from 1 to 1024"]),
+        (["--workers", "100000"], ["--workers 100000", "from 1 to 1024"]),
+        (["--threads", "0"], ["--threads 0", "from 1 to 1024"]),
         (["--security", str(tmp_path / "none.toml")], ["--security needs --scheduler"]),
     ]
     for extra, words in cases:

@@ -35,7 +35,11 @@ def test_fast_session_stops_resumes_and_completes(tmp_path, smoke_spec):
     assert idx == list(range(1, len(idx) + 1))  # nothing run twice across the resume
     files = sorted(p.name for p in subj.glob("*.parquet"))
     assert files == sorted(r["file"] for r in m["runs"])
-    assert not list(subj.glob(".*"))  # no journals or temporaries left
+    # no journals or temporaries left; the session lock file stays (empty, released)
+    from experiment.runfile.lock import LOCK_NAME
+
+    assert [p.name for p in subj.glob(".*")] == [LOCK_NAME]
+    assert (subj / LOCK_NAME).stat().st_size == 0
     for name, st in m["conditions"].items():
         assert st["done"] and len(st["measurement_runs"]) == smoke_spec.plan.measurement_runs
         for i in st["measurement_runs"]:
