@@ -330,12 +330,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    _rc = main()
-    if _rc:
-        # a refused input has been reported in its one line: leave without the interpreter's
-        # teardown, where a C++ worker thread of a loaded library can still abort the process
-        # (SIGABRT) and hide the documented exit status
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_rc)
-    sys.exit(_rc)
+    from hoid.errors import exit_with
+
+    exit_with(main())

@@ -186,3 +186,18 @@ def cli_main(prog: str, body: Callable[[], int | None], *,
         if isinstance(exc, (HoidError, OSError, MemoryError)):
             return exit_status(exc)
         return ExitCode.DATA  # one of ``catch``: a value refused by a library
+
+
+def exit_with(rc: int) -> None:
+    """Leave a ``python -m`` command line with exit status ``rc``.
+
+    A non-zero status follows a refusal already reported in its one line: the process
+    then leaves without the interpreter's teardown, where a C++ worker thread of a loaded
+    library can still abort it (SIGABRT) and hide the documented exit status."""
+    import os
+
+    if rc:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
+    sys.exit(rc)
