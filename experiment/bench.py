@@ -147,8 +147,10 @@ def realtime_bench(duration: float = 128.0, protocol: str = "bentinck2020",
     from hoid.errors import ParameterError
 
     try:
+        # the single-thread loop flips on its control thread: a flip waiting for the
+        # refresh would hold its steps, so it runs without vsync (as it always did)
         disp = Display(DisplayConfig(width_px=size[0], height_px=size[1], fullscreen=fullscreen,
-                                     refresh_hz=60.0))
+                                     refresh_hz=60.0, vsync=loop != "single-thread"))
     except pygame.error as exc:
         raise ParameterError(f"--video {video}: cannot open a {size[0]}x{size[1]} window on "
                              f"SDL video driver {video!r}: {exc} (for x11: is DISPLAY set, "

@@ -17,6 +17,7 @@ it describes the actual screen.
     orientation = "up"        # time axis of the preview: "up" or "right"
     time_scale_in_per_s = 2.0 # display inch per second of preview
     refresh_hz = 0            # 0: ask the display (60 Hz when it cannot tell)
+    vsync = true              # flips wait for the refresh where the driver syncs them
 
     [joystick]
     axis = 0
@@ -82,7 +83,7 @@ _KINDS = {"index": "int", "width_px": "int", "height_px": "int", "fullscreen": "
           "refresh_hz": "number", "axis": "int", "sign": "int", "gain": "number",
           "dead_zone": "number", "name": "str", "tau": "number", "researcher": "str",
           "spin_s": "number", "priority": "str", "enabled": "bool", "prefix": "str",
-          "record": "list", "wait_s": "number", "max_repeats": "int"}
+          "record": "list", "wait_s": "number", "max_repeats": "int", "vsync": "bool"}
 #: the upper bound of every numeric key (highest magnitude, unit): far beyond any lab's
 #: screen or device, low enough that a window, a buffer or a wait stays bounded (the
 #: lower bounds and the allowed sets are each table's own checks)
@@ -127,8 +128,11 @@ class DisplayConfig:
     time_scale_in_per_s: float = 2.0
     refresh_hz: float = 0.0
     index: int = 0
+    vsync: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.vsync, bool):
+            raise ParameterError(f"[display] vsync={self.vsync!r} is invalid; allowed: true, false")
         if self.orientation not in ("up", "right"):
             raise ParameterError(f"[display] orientation={self.orientation!r} is invalid; "
                                  "allowed: 'up', 'right'")

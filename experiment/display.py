@@ -208,7 +208,8 @@ class Display:
             if desk[0] > 0 and desk[1] > 0:
                 size = desk
         pygame.display.set_caption(WINDOW_NAME)
-        self.surface = pygame.display.set_mode(size, flags, display=index)
+        self.surface, self.vsync = _open(pygame, size, flags, index,
+                                         vsync=getattr(config, "vsync", True))
         pygame.display.set_caption(WINDOW_NAME)
         self.size = self.surface.get_size()
         # the physical width covers the surface actually opened
@@ -239,12 +240,38 @@ class Display:
                 "refresh_hz": self.refresh_hz, "px_per_inch": self.px_per_inch,
                 "orientation": self.config.orientation, "fullscreen": self.config.fullscreen,
                 "time_scale_in_per_s": self.config.time_scale_in_per_s,
-                "driver": self.driver, "rendered": True,
+                "driver": self.driver, "rendered": True, "vsync": self.vsync,
                 # markers out of view: a triangle at the window edge (docs/experiment.md)
                 "edge_markers": True, "visible_range_in": list(self.renderer.visible_range())}
 
     def close(self) -> None:
         self._pg.display.quit()
+
+
+def _open(pygame: Any, size: tuple[int, int], flags: int, index: int, *,
+          vsync: bool) -> tuple[Any, str]:
+    """Open the window, asking for vsync where a video driver can sync a flip.
+
+    With vsync the flip waits for the display's refresh, so a frame is never torn and
+    the step -> frame delay recorded per run includes that wait. The wait happens in the
+    window process only; the control loop runs in its own process and keeps its
+    schedule. pygame asks for vsync through its renderer (``SCALED``; the window keeps
+    the requested size, so nothing is scaled). The second element says what was asked
+    and what came of it: ``"requested"`` (the driver may still flip without waiting:
+    Xvfb and software renderers do; the recorded frame intervals show it),
+    ``"off"`` (lab config ``vsync = false``), ``"not offered"`` (a driver without a
+    screen: dummy, offscreen) or ``"refused: <reason>"`` (opened without it).
+    """
+    driver = pygame.display.get_driver()
+    if not vsync:
+        return pygame.display.set_mode(size, flags, display=index), "off"
+    if driver in ("dummy", "offscreen"):
+        return pygame.display.set_mode(size, flags, display=index), "not offered"
+    try:
+        return pygame.display.set_mode(size, flags | pygame.SCALED, display=index,
+                                       vsync=1), "requested"
+    except pygame.error as exc:
+        return pygame.display.set_mode(size, flags, display=index), f"refused: {exc}"
 
 
 def _set_window_class() -> None:

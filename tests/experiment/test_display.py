@@ -7,6 +7,7 @@ import pytest
 from experiment.config import DisplayConfig
 from experiment.display import COLOURS, Display, Renderer
 from experiment.inputs import prepare_sdl_environment
+from hoid.errors import ParameterError
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
 
@@ -80,6 +81,15 @@ def test_window_scale_from_physical_width_and_screens(pg):
                               refresh_hz=75.0))
     assert d.px_per_inch == 40.0 and d.refresh_hz == 75.0
     assert d.meta()["width_px"] == 640 and d.meta()["orientation"] == "up"
+    assert d.meta()["vsync"] == "not offered"  # the dummy driver has no refresh to wait for
     d.message("Break", ["9:59 left"], footer="E ends the break")
     assert len(_where(d.surface, COLOURS["text"])) > 50  # text was drawn
     d.close()
+
+
+def test_vsync_is_a_boolean_lab_setting(pg):
+    d = Display(DisplayConfig(width_px=320, height_px=200, vsync=False))
+    assert d.meta()["vsync"] == "off"
+    d.close()
+    with pytest.raises(ParameterError, match=r"\[display\] vsync=1 is invalid; allowed: true, false"):
+        DisplayConfig(vsync=1)

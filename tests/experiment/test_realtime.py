@@ -193,6 +193,8 @@ def test_sigterm_during_a_run_on_x11_keeps_it_as_aborted(tmp_path, x11_env):
     assert run.status == "aborted" and run.meta["status_reason"] == "window closed"
     assert 150 <= len(run) < 1050 and replay_run(path).ok
     assert run.meta["display"]["driver"] == "x11" and run.meta["timing"]["loop"] == "process"
+    # the window asked for vsync (lab config default); Xvfb takes the request
+    assert run.meta["display"]["vsync"] == "requested"
     assert not rf.journal_path(path).exists()
 
 
