@@ -7,8 +7,10 @@ tracking on one time line:
 * ``<prefix>-markers`` (irregular rate, one string channel): one JSON object per event,
   the same events the session manifest records -- session start and stop, every screen,
   run start (condition, phase, run index), run end (status, reason, timing verdict),
-  breaks, joystick reconnects, training decisions -- each with the run file's name
-  (``run_file``) where a run is concerned (:meth:`LslSession.marker`);
+  breaks, joystick lost and reconnected, training decisions, and during a run Esc and
+  its answer -- each with the run file's name (``run_file``) where a run is concerned
+  (:meth:`LslSession.marker`); an event of a run is stamped with the LSL time the
+  control process read when it handled it (:class:`experiment.control_step.RunEvents`);
 * ``<prefix>-signal`` (the control rate, 100 Hz, float32 channels
   :data:`SIGNAL_CHANNELS`): one sample per control step, pushed by whichever process
   runs the steps right after the step's row is stored (:class:`SignalPusher`), stamped
@@ -86,6 +88,8 @@ class SignalPusher:
     def __init__(self, outlet: Any, local_clock: Callable[[], float], state: np.ndarray,
                  first: int, last: int):
         self._push, self._clock, self._state = outlet.push_sample, local_clock, state
+        #: the LSL clock, also read for the run events (:class:`experiment.control_step.RunEvents`)
+        self.clock = local_clock
         self._first, self._last = first, last
         self._buf = [0.0] * len(SIGNAL_CHANNELS)
 
@@ -180,10 +184,12 @@ class LslSession:
                     log(f"LSL: no recorder took {what} within {cfg.wait_s:g} s; going on")
 
     # ------------------------------------------------------------------ markers
-    def marker(self, event: str, **fields: Any) -> None:
-        """Push one marker: ``{"event", "subject", "session", ...fields}`` as JSON."""
+    def marker(self, event: str, *, timestamp: float | None = None, **fields: Any) -> None:
+        """Push one marker: ``{"event", "subject", "session", ...fields}`` as JSON,
+        stamped ``timestamp`` (s, LSL clock: when it happened) or now."""
         rec = {"event": event, "subject": self.subject, "session": self.session, **fields}
-        self._markers.push_sample([json.dumps(rec, default=str)])
+        self._markers.push_sample([json.dumps(rec, default=str)],
+                                  0.0 if timestamp is None else timestamp)
 
     def screen(self, name: str) -> None:
         """A screen is shown (the session's ``on_screen``)."""
@@ -192,8 +198,9 @@ class LslSession:
     def on_manifest(self, kind: str, rec: dict[str, Any], manifest: Any) -> None:
         """Called by :class:`experiment.manifest_writer.Manifest` for every record it adds
         (before it is saved, so what is added here is saved with it)."""
-        if kind == "event":
-            self.marker(rec["what"], **{k: v for k, v in rec.items() if k != "what"})
+        if kind == "event":  # a run event carries the LSL time it was handled at
+            self.marker(rec["what"], timestamp=rec.get("lsl_time"),
+                        **{k: v for k, v in rec.items() if k != "what"})
         elif kind == "break":
             self.marker("break", **rec)
         elif kind == "run start":

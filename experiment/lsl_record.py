@@ -3,14 +3,16 @@
 ``[lsl] record = ["EMG*"]`` names streams (glob patterns on the stream name).  They are
 looked up once when the session starts; during each run a thread pulls their samples
 (timestamps corrected to this machine's ``local_clock()`` by liblsl's clock
-synchronisation), and at the run's end the samples between its first and last control
-step (``lsl_clock`` of the run file) are written to ``<run file stem>.lsl-<stream>.parquet``
-beside the run file: column ``lsl_time`` (s, LSL clock) and one float64 column per
-channel (labels from the stream's description, else ``ch0``, ``ch1``, ...).  The file's
-metadata (key ``manctl_lsl``) gives the stream's name, type, source id, nominal rate,
-the run file and the window.  Files are written crash-safely (:func:`hoid.atomic.atomic_file`:
-temporary file, fsync, rename; a link at the name is replaced, never written through) and
-listed in the manifest's run record (``lsl_sidecars``).
+synchronisation), and at the run's end the samples of the run's span on the LSL clock
+(half a step before its first control step to one step after its last, from the run
+file's ``lsl_clock``: :func:`run_window`) are written to
+``<run file stem>.lsl-<stream>.parquet`` beside the run file: column ``lsl_time`` (s, LSL
+clock) and one float64 column per channel (labels from the stream's description, else
+``ch0``, ``ch1``, ...).  The file's metadata (key ``manctl_lsl``) gives the stream's
+name, type, source id, nominal rate, the run file and the window.  Files are written
+crash-safely (:func:`hoid.atomic.atomic_file`: temporary file, fsync, rename; a link at
+the name is replaced, never written through) and listed in the manifest's run record
+(``lsl_sidecars``).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 
 from hoid.atomic import atomic_write_bytes
 
-__all__ = ["InletRecorder", "sidecar_name", "read_sidecar"]
+__all__ = ["InletRecorder", "sidecar_name", "read_sidecar", "run_window"]
 
 _RESOLVE_S = 2.0  # s to look for the named streams at the session's start
 _PULL_EVERY_S = 0.05
@@ -179,15 +181,28 @@ class InletRecorder:
         self.streams = []
 
 
+def run_window(meta: dict[str, Any]) -> tuple[float, float] | None:
+    """The span of a run on the LSL clock (s), from its metadata's ``lsl_clock``: from
+    half a step before the first step's sample to one step after the last one's (the
+    last step's input is held that long), or None for a run without the clock fields.
+
+    The half step before keeps the first row of the signal stream when a recorder's
+    clock synchronisation moved its time stamp by the offset's jitter (microseconds on
+    one PC); runs are seconds apart, so no sample of another run is inside.
+    """
+    c = meta.get("lsl_clock") or {}
+    if c.get("first_step") is None or not meta.get("fs"):
+        return None
+    step = 1.0 / float(meta["fs"])
+    return float(c["first_step"]) - 0.5 * step, float(c["last_step"]) + step
+
+
 def _run_window(path: Path) -> tuple[float, float] | None:
-    """``[first step, last step + one step]`` on the LSL clock from the run file, or None."""
+    """:func:`run_window` of a run file, or None."""
     from experiment import runfile as rf
 
     try:
         meta = rf.read_meta(path)
     except Exception:  # the run file was not written: keep everything the run saw
         return None
-    c = meta.get("lsl_clock") or {}
-    if c.get("first_step") is None:
-        return None
-    return float(c["first_step"]), float(c["last_step"]) + 1.0 / float(meta["fs"])
+    return run_window(meta)

@@ -48,7 +48,10 @@ class Manifest:
     status ``timing`` also holds its ``timing_verdict``), ``breaks`` (list), ``events``
     (list of ``{utc, what}``; ``stopped`` events give the ``reason``: ``window closed``,
     ``SIGTERM``, ``researcher quit``, ``joystick not reconnected``, ``stop_after_runs``;
-    ``joystick lost`` and ``joystick reconnected`` between runs).  With LSL recording
+    ``joystick lost`` and ``joystick reconnected`` between runs; during a run ``esc
+    pressed``, ``esc answered`` (``answer``) and ``joystick lost`` with ``run_index``,
+    ``run_file``, ``k`` -- the first step after it -- and ``lsl_time``, recorded while
+    the run goes on: :class:`experiment.control_step.RunEvents`).  With LSL recording
     (``[lsl] record``) a run record lists its sidecar files in ``lsl_sidecars`` (and
     ``lsl_sidecars_error`` when they could not be written).
 

@@ -43,6 +43,7 @@ import numpy as np
 
 from experiment import realtime_control as rc
 from experiment import runfile as rf
+from experiment.control_step import RunEvents
 from experiment.journal_writer import JournalWriter
 
 __all__ = ["LoopResult", "ControlLoopError", "ControlWorker", "run_controlled", "LOOPS"]
@@ -102,7 +103,8 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
                    on_frame: Callable[[int], None] | None = None,
                    loop: str = "process", worker: "ControlWorker | None" = None,
                    confirm: Callable[[bool], None] | None = None,
-                   on_progress: Callable[[int, np.ndarray], None] | None = None) -> LoopResult:
+                   on_progress: Callable[[int, np.ndarray], None] | None = None,
+                   on_event: Callable[[dict[str, Any]], None] | None = None) -> LoopResult:
     """Run the control loop in its own process (or thread) and draw frames meanwhile.
 
     Parameters
@@ -132,6 +134,9 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
         Called about twice a second (window side) with the steps done so far and the
         control columns (rows in :data:`~experiment.control_step.CONTROL_COLUMNS` order;
         read only the first ``k_done``): the researcher's live status line.
+    on_event : callable, optional
+        Called here (window side) with each run event the control step noted, within a
+        frame of it (:class:`experiment.control_step.RunEvents`).
     """
     if loop not in ("process", "thread"):
         raise ValueError(f"loop={loop!r}; run_controlled runs 'process' or 'thread'")
@@ -247,6 +252,7 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
         i = 0
         asking = False  # the Esc confirmation is being asked (shown by ``confirm``)
         next_progress = 0.0
+        run_events = RunEvents(state, on_event) if on_event is not None else None
         while state[rc.DONE] == 0.0 and proc.is_alive():
             now = clock() - t0
             if on_progress is not None and now >= next_progress:
@@ -275,6 +281,8 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
             if confirm is not None and (state[rc.CONFIRM] != 0.0) != asking:
                 asking = not asking
                 confirm(asking)
+            if run_events is not None:
+                run_events.poll()
             pump()
             rest = (next_frame if render else now + frame_dt) - (clock() - t0)
             time.sleep(min(max(rest, 0.0005), 0.01))
@@ -288,6 +296,8 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
             own_worker.close()
         raise
     _wait_done(proc, state)
+    if run_events is not None:  # the event that ended the run
+        run_events.poll()
     virtual_joystick.sync()  # a stick unplugged at the last step is unplugged here too
     if loop == "process":
         try:

@@ -78,7 +78,7 @@ def control_loop(plan: ControlPlan, state: np.ndarray, cols: np.ndarray, *,
 
         signal = signal_pusher(plan.lsl_signal, state)
     step = ControlStep(plan.plant, plan.fs, plan.device, plan.ft, plan.fd, plan.n_prev, cols,
-                       state, signal)
+                       state, signal, event_clock=None if signal is None else signal.clock)
     clock = StepClock(plan.fs, spin_s=plan.spin_s)
     on_step = plan.on_step
     status, reason = "complete", None

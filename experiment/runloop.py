@@ -39,7 +39,7 @@ from hoid.provenance import utc_now
 from experiment import runfile as rf
 from experiment.inputs import InputDevice
 from experiment.plan import ConditionSpec, SessionSpec
-from experiment.control_step import (CONTROL_COLUMNS, LSL_FIRST, LSL_LAST, N_STATE,
+from experiment.control_step import (CONTROL_COLUMNS, LSL_FIRST, LSL_LAST, N_STATE, RunEvents,
                                      ControlStep, StopRun)
 from experiment.journal_writer import JournalWriter
 from experiment.realtime import LOOPS, ControlWorker, LoopResult, overlay, run_controlled
@@ -140,7 +140,8 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                 loop: str = "process", worker: ControlWorker | None = None,
                 confirm: Callable[[bool], None] | None = None,
                 on_progress: Callable[[int, np.ndarray], None] | None = None,
-                stop_reason: Callable[[], str | None] | None = None) -> RunOutcome:
+                stop_reason: Callable[[], str | None] | None = None,
+                on_event: Callable[[dict[str, Any]], None] | None = None) -> RunOutcome:
     """Run one tracking run and write its run file.
 
     Parameters
@@ -182,6 +183,10 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
         The researcher's live view: called about twice a second with the steps done and
         the control columns (:func:`experiment.realtime.run_controlled`); control-process
         and thread loops only.
+    on_event : callable, optional
+        Called in this process, while the run goes on, with each run event the control
+        step noted (Esc pressed, its answer, the joystick lost: ``{"what", "k",
+        "lsl_time", ...}``, :class:`experiment.control_step.RunEvents`); every loop.
     """
     if loop not in LOOPS:
         raise ValueError(f"loop={loop!r}; allowed: {', '.join(LOOPS)}")
@@ -220,7 +225,8 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
             res = _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch,
                                display=display if render else None, realtime=realtime,
                                spin_s=spin_s, priority=priority, poll_events=poll_events,
-                               on_step=on_step, on_frame=on_frame, lsl_signal=req.lsl_signal)
+                               on_step=on_step, on_frame=on_frame, lsl_signal=req.lsl_signal,
+                               on_event=on_event)
         else:
             plan = ControlPlan(n=n, fs=fs, n_prev=n_prev, ft=ft, fd=fd, plant=cond.condition.plant,
                                device=device, spin_s=spin_s, priority=priority,
@@ -230,7 +236,7 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
                 ctrl_out={c: cols[c] for c in CONTROL_COLUMNS}, make_journal=make_journal,
                 batch=batch, display=display if render else None, display_mode=cond.condition.display,
                 poll_events=poll_events, window_device=device, on_frame=on_frame, loop=use,
-                worker=worker, confirm=confirm, on_progress=on_progress)
+                worker=worker, confirm=confirm, on_progress=on_progress, on_event=on_event)
     except _JournalFailed as jf:  # the journal could not even be created: nothing recorded
         exc = jf.args[0]
         return RunOutcome("partial", req.path, 0,
@@ -339,7 +345,7 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
 
 def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, *, display,
                  realtime: bool, spin_s: float, priority: str, poll_events, on_step,
-                 on_frame, lsl_signal=None) -> LoopResult:
+                 on_frame, lsl_signal=None, on_event=None) -> LoopResult:
     """Steps and frames on one thread (fast mode; the single-thread baseline)."""
     fs = spec.timing.fs
     n = len(cols["k"])
@@ -350,7 +356,9 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
         from experiment.lsl import signal_pusher
 
         signal = signal_pusher(dict(lsl_signal), state)
-    step = ControlStep(cond.condition.plant, fs, device, ft, fd, n_prev, ctrl, state, signal)
+    step = ControlStep(cond.condition.plant, fs, device, ft, fd, n_prev, ctrl, state, signal,
+                       event_clock=None if signal is None else signal.clock)
+    run_events = RunEvents(state, on_event) if on_event is not None else None
     clock = StepClock(fs, spin_s=spin_s, realtime=realtime)
     # t0 is set before the journal is created so that the journal records it; the 0.25 s
     # lead covers creating and fsyncing the journal (real time only)
@@ -372,6 +380,8 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
             step.check_stop()
             if k % poll_every == 0:
                 step.events(poll_events())
+                if run_events is not None:
+                    run_events.poll()
             x = step(k, t_wall, late)
             if on_step is not None:
                 on_step(k)
@@ -389,6 +399,8 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
         prio.__exit__(None, None, None)
         if gc_was_enabled:
             gc.enable()
+    if run_events is not None:  # the event that ended the run
+        run_events.poll()
     res.n_done = k if res.status != "complete" else n
     if state[LSL_LAST] != 0.0:
         res.lsl_clock = (float(state[LSL_FIRST]), float(state[LSL_LAST]))

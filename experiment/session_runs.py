@@ -85,6 +85,12 @@ class SessionRuns:
         if not opt.fast:  # the researcher's live status line of this run
             live = LiveStatus(f"run {idx} {cond.condition.id} {act.phase}",
                               self.spec.timing.duration, self.spec.timing.fs, enabled=opt.live)
+
+        def on_event(ev: dict[str, Any]) -> None:
+            # Esc, its answer, the stick lost: recorded (and so a marker) while the run goes on
+            what = ev.pop("what")
+            m.event(what, run_index=idx, run_file=name, **ev)
+
         try:
             return execute_run(self.spec, req, self.device, display=self.display,
                                realtime=not opt.fast, spin_s=opt.config.spin_s,
@@ -93,7 +99,8 @@ class SessionRuns:
                                on_step=opt.on_step, worker=self._worker,
                                confirm=console.run_confirmation if console is not None else None,
                                on_progress=live.update if live is not None else None,
-                               stop_reason=lambda: self.screens.stop_reason)
+                               stop_reason=lambda: self.screens.stop_reason,
+                               on_event=on_event)
         finally:
             if live is not None and live.close():
                 self.opt.log.write(f"run {idx:3d} live: {live.text}")
@@ -136,7 +143,9 @@ class SessionRuns:
             # the run is kept as aborted; the session stops, resumable
             raise StopSession(self.screens.stop_reason or "window closed")
         if out.status == "invalid":
-            return self._device_back(m)
+            last = m.data["events"][-1]
+            noted = last.get("what") == "joystick lost" and last.get("run_index") == idx
+            return self._device_back(m, noted=noted)
         if out.status == "aborted":
             choice = self.screens.ask_researcher(
                 "run-ended", "Run ended", ["The run was stopped and saved (aborted).",

@@ -56,9 +56,11 @@ class SessionScreens:
         self.screens.wait_key("ready", "Ready?", [subject, "Press Enter or Space to start."],
                               footer=f"The run starts after a {n} s countdown" if n else "")
 
-    def _device_back(self, m: Manifest) -> int | None:
-        """Wait for a lost joystick; DEVICE_LOST if it does not come back in time."""
-        m.event("joystick lost")
+    def _device_back(self, m: Manifest, noted: bool = False) -> int | None:
+        """Wait for a lost joystick; DEVICE_LOST if it does not come back in time.
+        ``noted``: the run that lost it recorded ``joystick lost`` already."""
+        if not noted:
+            m.event("joystick lost")
         if self._wait_reconnect():
             m.event("joystick reconnected")
             m.save()

@@ -1,4 +1,5 @@
-"""Shared fixtures for the experiment tests: the smoke protocol as a SessionSpec."""
+"""Shared fixtures for the experiment tests: the smoke protocol as a SessionSpec, the
+loopback-only LSL settings, SDL virtual joysticks."""
 
 import pytest
 
@@ -46,3 +47,28 @@ def lsl_loopback(tmp_path_factory):
         os.environ.pop("LSLAPICFG", None)
     else:
         os.environ["LSLAPICFG"] = old
+
+
+@pytest.fixture
+def sdl():
+    """Plugs SDL virtual joysticks (2 axes) in: ``sdl()`` attaches one and returns it;
+    every one still attached is unplugged at the end."""
+    import pygame
+
+    from experiment.inputs import prepare_sdl_environment
+    from experiment.virtual_joystick import VirtualJoystick
+
+    prepare_sdl_environment(headless=True)
+    pygame.display.init()
+    pygame.joystick.init()
+    attached = []
+
+    def attach():
+        vj = VirtualJoystick.attach(n_axes=2)
+        attached.append(vj)
+        return vj
+
+    yield attach
+    for vj in attached:
+        vj.detach()
+    pygame.event.clear()

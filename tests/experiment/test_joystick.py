@@ -12,32 +12,11 @@ from hoid.exitcodes import ExitCode
 
 from experiment import runfile as rf
 from experiment.config import JoystickConfig, LocalConfig
-from experiment.inputs import prepare_sdl_environment
 from experiment.replay import replay_run
 from experiment.session import Session, SessionOptions
 from tests.experiment.lax import lax
 
 import pygame  # a hard dependency: a broken SDL install must fail, not skip
-
-
-@pytest.fixture
-def sdl():
-    prepare_sdl_environment(headless=True)
-    pygame.display.init()
-    pygame.joystick.init()
-    from experiment.virtual_joystick import VirtualJoystick
-
-    attached = []
-
-    def attach():
-        vj = VirtualJoystick.attach(n_axes=2)
-        attached.append(vj)
-        return vj
-
-    yield attach
-    for vj in attached:
-        vj.detach()
-    pygame.event.clear()
 
 
 def _axis(k):
