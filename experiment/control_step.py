@@ -105,7 +105,7 @@ class ControlStep:
     state : numpy.ndarray
         The run's shared state (module docstring).
     signal : callable, optional
-        Called with ``(k, f_t, f_d, x, u, e)`` after the step's row is stored
+        Called with ``(k, t_wall, f_t, f_d, x, u, e)`` after the step's row is stored
         (:class:`experiment.lsl.SignalPusher`).
     event_clock : callable, optional
         The clock (s) read when a run event is handled (``pylsl.local_clock`` with LSL);
@@ -173,7 +173,7 @@ class ControlStep:
         self._c_l[k] = late
         self._state[K_DONE] = k + 1
         if self._signal is not None:  # after the hand-off: the row is never held up
-            self._signal(k, ft[k], self._fd[k], x, u, e)
+            self._signal(k, t_wall, ft[k], self._fd[k], x, u, e)
         return x
 
     def _load_keys(self) -> _Keys:

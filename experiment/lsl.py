@@ -13,8 +13,10 @@ tracking on one time line:
   control process read when it handled it (:class:`experiment.control_step.RunEvents`);
 * ``<prefix>-signal`` (the control rate, 100 Hz, float32 channels
   :data:`SIGNAL_CHANNELS`): one sample per control step, pushed by whichever process
-  runs the steps right after the step's row is stored (:class:`SignalPusher`), stamped
-  with ``local_clock()`` at that moment.
+  runs the steps right after the step's row is stored (:class:`SignalPusher`). In real
+  time a sample is stamped with the LSL time of its step's sampling instant (the step's
+  ``t_wall`` placed on ``local_clock()`` once per run, :func:`lsl_minus_perf`), so a
+  push delayed by the scheduler does not move it; in fast mode with the push time.
 
 Each run file records ``local_clock()`` at its first and last step and the offset from
 its own clock (``lsl_clock``, docs/run-format.md).  Streams named in ``[lsl] record``
@@ -37,8 +39,9 @@ import numpy as np
 from hoid.errors import ParameterError
 
 __all__ = ["INSTALL_HINT", "SIGNAL_CHANNELS", "require_pylsl", "LslSession", "SignalPusher",
-           "signal_pusher", "signal_spec", "open_signal_outlet", "clock_meta", "close_outlets",
-           "open_for_session"]
+           "signal_pusher", "signal_spec", "open_signal_outlet", "clock_meta", "lsl_minus_perf",
+           "lsl_clock_result",
+           "close_outlets", "open_for_session"]
 
 INSTALL_HINT = 'LSL streams need pylsl; install it with: pip install "manctl[lsl]"'
 #: channels of the signal stream (inch; ``k`` is the step index, exact in float32 up to 2^24)
@@ -80,51 +83,104 @@ def open_signal_outlet(spec: dict[str, Any]):
     return out
 
 
+def lsl_minus_perf(local_clock: Callable[[], float], tries: int = 5) -> float:
+    """``local_clock() − time.perf_counter()`` (s), read so that a preemption cannot skew it.
+
+    The perf counter is read between two LSL clock reads; of ``tries`` such triples the
+    narrowest bracket is kept (on an idle machine the first is a microsecond wide; a
+    scheduler pause between the reads widens that triple, not the others).
+    """
+    perf = time.perf_counter
+    best_w, best = float("inf"), 0.0
+    for _ in range(tries):
+        a = local_clock()
+        p = perf()
+        b = local_clock()
+        if b - a < best_w:
+            best_w, best = b - a, 0.5 * (a + b) - p
+        if best_w < 2e-5:
+            break
+    return best
+
+
 class SignalPusher:
-    """Pushes one signal sample per control step and keeps the LSL clock of the run's
+    """Pushes one signal sample per control step and keeps the LSL time of the run's
     first and last step in the run's shared state (indices ``LSL_FIRST``/``LSL_LAST`` of
-    :mod:`experiment.control_step`), where the window side reads them for the run file."""
+    :mod:`experiment.control_step`), where the window side reads them for the run file.
+
+    ``sampled=True`` (real time): a sample's LSL time is its step's ``t_wall`` (s since
+    the run's ``t0`` on ``time.perf_counter``, ``state[T0]``) plus the run's anchor
+    ``state[T0] + lsl_minus_perf()``, read once at the first step; ``sampled=False``
+    (fast mode, nominal ``t_wall``): the time of the push.
+    """
 
     def __init__(self, outlet: Any, local_clock: Callable[[], float], state: np.ndarray,
-                 first: int, last: int):
+                 first: int, last: int, t0: int, *, sampled: bool = True):
         self._push, self._clock, self._state = outlet.push_sample, local_clock, state
         #: the LSL clock, also read for the run events (:class:`experiment.control_step.RunEvents`)
         self.clock = local_clock
-        self._first, self._last = first, last
+        self._first, self._last, self._t0 = first, last, t0
+        self._sampled = sampled
+        self._anchor: float | None = None
         self._buf = [0.0] * len(SIGNAL_CHANNELS)
 
-    def __call__(self, k: int, ft: float, fd: float, x: float, u: float, e: float) -> None:
-        ts = self._clock()
+    def __call__(self, k: int, t_wall: float, ft: float, fd: float, x: float, u: float,
+                 e: float) -> None:
+        st = self._state
+        if self._sampled:
+            if st[self._first] == 0.0:  # a new run: place its clock on the LSL time line
+                self._anchor = float(st[self._t0]) + lsl_minus_perf(self._clock)
+            ts = self._anchor + t_wall
+        else:
+            ts = self._clock()
         b = self._buf
         b[0], b[1], b[2], b[3], b[4], b[5] = ft, fd, x, u, e, k
         self._push(b, ts)
-        st = self._state
         if st[self._first] == 0.0:
             st[self._first] = ts
         st[self._last] = ts
 
 
-def signal_pusher(spec: dict[str, Any] | None, state: np.ndarray) -> SignalPusher | None:
-    """The pusher for a run's steps in this process (None without LSL)."""
+def signal_pusher(spec: dict[str, Any] | None, state: np.ndarray, *,
+                  sampled: bool = True) -> SignalPusher | None:
+    """The pusher for a run's steps in this process (None without LSL); ``sampled``:
+    real-time steps, stamped at their sampling instant (:class:`SignalPusher`)."""
     if spec is None:
         return None
-    from experiment.control_step import LSL_FIRST, LSL_LAST
+    from experiment.control_step import LSL_FIRST, LSL_LAST, T0
 
     pylsl = require_pylsl()
-    return SignalPusher(open_signal_outlet(spec), pylsl.local_clock, state, LSL_FIRST, LSL_LAST)
+    return SignalPusher(open_signal_outlet(spec), pylsl.local_clock, state, LSL_FIRST, LSL_LAST,
+                        T0, sampled=sampled)
 
 
-def clock_meta(first: float, last: float, t_wall: np.ndarray) -> dict[str, Any]:
-    """The run file's ``lsl_clock``: ``local_clock()`` at the first and last step (s),
-    ``offset`` (s) with ``LSL time = t_wall + offset`` at the first step, and ``drift``
-    (s): the same difference at the last step minus ``offset`` (the two clocks' drift
-    over the run plus the push's latency difference; microseconds on one machine)."""
+def clock_meta(first: float, last: float, t_wall: np.ndarray,
+               anchor_end: float | None = None) -> dict[str, Any]:
+    """The run file's ``lsl_clock``: the LSL time of the first and last step (s),
+    ``offset`` (s) with ``LSL time = t_wall + offset``, and ``drift`` (s): how far the two
+    clocks moved apart over the run. ``anchor_end``: ``T0 + lsl_minus_perf()`` read after
+    the run (real time; then ``drift = anchor_end − offset``); without it (fast mode) the
+    difference at the last step minus ``offset``."""
     n = int(np.asarray(t_wall).size)
     if n == 0:
         return {"first_step": None, "last_step": None, "offset": None, "drift": None}
     offset = float(first - t_wall[0])
+    drift = (anchor_end - offset) if anchor_end is not None else (last - t_wall[n - 1] - offset)
     return {"first_step": float(first), "last_step": float(last), "offset": offset,
-            "drift": float(last - t_wall[n - 1] - offset), "clock": "pylsl.local_clock"}
+            "drift": float(drift), "clock": "pylsl.local_clock"}
+
+
+def lsl_clock_result(state: np.ndarray, realtime: bool) -> tuple[float, float, float | None]:
+    """After a run with the signal outlet: the LSL time of its first and last step and, in
+    real time, the anchor read again now (``T0 + lsl_minus_perf()``), from which
+    :func:`clock_meta` takes the clocks' drift over the run. Read by the process that ran
+    the window side; ``perf_counter`` is one system-wide clock for both processes."""
+    from experiment.control_step import LSL_FIRST, LSL_LAST, T0
+
+    first, last = float(state[LSL_FIRST]), float(state[LSL_LAST])
+    if not realtime:
+        return first, last, None
+    return first, last, float(state[T0]) + lsl_minus_perf(require_pylsl().local_clock)
 
 
 #: s an outlet stays open after its last sample when a recorder is connected: liblsl sends

@@ -70,8 +70,9 @@ class LoopResult:
     frame_k: list[int] = field(default_factory=list)
     frame_ms: list[float] = field(default_factory=list)
     io_error: dict[str, str] | None = None
-    #: ``local_clock()`` at the first and last step (LSL signal outlet on), else None
-    lsl_clock: tuple[float, float] | None = None
+    #: LSL time of the first and last step and, in real time, ``T0 + lsl_minus_perf()``
+    #: read after the run (LSL signal outlet on; :func:`experiment.lsl.clock_meta`), else None
+    lsl_clock: tuple[float, float, float | None] | None = None
     #: when each key or mouse event reached the window's queue, s since t0 (input age)
     event_t: list[float] = field(default_factory=list)
 
@@ -316,7 +317,9 @@ def run_controlled(plan: rc.ControlPlan, *, fixed: Mapping[str, np.ndarray],
             proc.close()
     res.n_done = int(state[rc.K_DONE])
     if state[rc.LSL_LAST] != 0.0:
-        res.lsl_clock = (float(state[rc.LSL_FIRST]), float(state[rc.LSL_LAST]))
+        from experiment.lsl import lsl_clock_result
+
+        res.lsl_clock = lsl_clock_result(state, True)
     if drain is not None:
         drain.finish(res.n_done)
         res.io_error = drain.io_error()

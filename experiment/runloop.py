@@ -39,7 +39,7 @@ from hoid.provenance import utc_now
 from experiment import runfile as rf
 from experiment.inputs import InputDevice
 from experiment.plan import ConditionSpec, SessionSpec
-from experiment.control_step import (CONTROL_COLUMNS, LSL_FIRST, LSL_LAST, N_STATE, RunEvents,
+from experiment.control_step import (CONTROL_COLUMNS, LSL_LAST, N_STATE, T0, RunEvents,
                                      ControlStep, StopRun)
 from experiment.journal_writer import JournalWriter
 from experiment.realtime import LOOPS, ControlWorker, LoopResult, overlay, run_controlled
@@ -319,7 +319,8 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
     if res.lsl_clock is not None:
         from experiment.lsl import clock_meta
 
-        meta["lsl_clock"] = clock_meta(*res.lsl_clock, out["t_wall"])
+        first, last, anchor_end = res.lsl_clock
+        meta["lsl_clock"] = clock_meta(first, last, out["t_wall"], anchor_end)
     meta.update(status=status, status_reason=reason, timing=timing, timing_verdict=verdict,
                 ended_utc=utc_now(), extra={"var_e": var_e, "var_u": var_u, "rms_e": rms,
                                          "seed": req.seed},
@@ -355,7 +356,7 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
     if lsl_signal is not None:
         from experiment.lsl import signal_pusher
 
-        signal = signal_pusher(dict(lsl_signal), state)
+        signal = signal_pusher(dict(lsl_signal), state, sampled=realtime)
     step = ControlStep(cond.condition.plant, fs, device, ft, fd, n_prev, ctrl, state, signal,
                        event_clock=None if signal is None else signal.clock)
     run_events = RunEvents(state, on_event) if on_event is not None else None
@@ -363,6 +364,7 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
     # t0 is set before the journal is created so that the journal records it; the 0.25 s
     # lead covers creating and fsyncing the journal (real time only)
     clock.start(delay=0.25 if realtime else 0.0)
+    state[T0] = clock.t0  # the LSL signal places the steps' t_wall on its clock from it
     writer = JournalWriter(make_journal(clock.t0_unix), state,
                            {c: cols[c] for c in ("k", "t", "f_t", "f_d")}, ctrl, batch)
     res = LoopResult("complete", None, 0, clock.t0_unix, "normal")
@@ -403,7 +405,9 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
         run_events.poll()
     res.n_done = k if res.status != "complete" else n
     if state[LSL_LAST] != 0.0:
-        res.lsl_clock = (float(state[LSL_FIRST]), float(state[LSL_LAST]))
+        from experiment.lsl import lsl_clock_result
+
+        res.lsl_clock = lsl_clock_result(state, realtime)
     writer.finish(res.n_done)
     res.io_error = writer.io_error()
     return res

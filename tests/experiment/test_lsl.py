@@ -249,11 +249,14 @@ def test_realtime_session_markers_signal_clock_and_emg_sidecar(tmp_path, smoke_s
     assert len(m["runs"]) == 2 and max(sock_counts) > 0
     for r in m["runs"]:
         run, c = _check_signal(data, ts, tmp_path / "S01" / r["file"])
-        # the run's own clock: LSL time of step k = t_wall[k] + offset, to within a step
+        # the run's own clock: LSL time of step k = t_wall[k] + offset. Each sample is
+        # stamped at its step's sampling instant, so this holds to the rounding of the
+        # doubles (1 µs), however late a push ran on a loaded machine; the clocks' drift
+        # over the run is within a step (microseconds on one PC)
         assert abs(c["drift"]) < 1 / run.meta["fs"]
         t_lsl = run.columns["t_wall"] + c["offset"]
         sel = (ts >= c["first_step"]) & (ts <= c["last_step"])
-        assert np.max(np.abs(ts[sel] - t_lsl)) < 1 / run.meta["fs"]
+        np.testing.assert_allclose(ts[sel], t_lsl, rtol=0, atol=1e-6)
         # the EMG sidecar: listed in the manifest, samples inside the run's window, none lost
         assert r["lsl_sidecars"] == [f"{r['file'][:-len('.parquet')]}.lsl-{emg}.parquet"]
         df, meta = read_sidecar(tmp_path / "S01" / r["lsl_sidecars"][0])
@@ -421,9 +424,9 @@ def test_esc_and_joystick_lost_are_markers_and_the_xdf_reads_as_the_docs_show(
         if x["event"] in ("esc pressed", "esc answered", "joystick lost"):
             assert x["run_file"] == r["file"] and x["run_index"] == r["run_index"]
             assert t == x["lsl_time"]  # stamped when the control process handled it
-            k = x["k"]  # handled after step k - 1's sample was pushed, before step k's
-            if k < len(run):
-                assert sig_t[k - 1] < t < sig_t[k]
+            k = x["k"]  # handled in step k's slot: after its sampling instant (the
+            if k < len(run):  # stamp of its sample), before step k + 1's
+                assert sig_t[k] < t < sig_t[k + 1]
             else:  # it ended the run: handled at the slot of step k, one step later (plus
                 # that slot's lateness; 0.1 s is a tripwire, not a timing claim)
                 assert k == len(run) and sig_t[k - 1] < t < sig_t[k - 1] + 1 / fs + 0.1
