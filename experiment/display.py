@@ -25,7 +25,7 @@ from hoid.errors import ParameterError
 
 from experiment.config import DisplayConfig
 
-__all__ = ["Renderer", "Display", "COLOURS", "WINDOW_NAME"]
+__all__ = ["Renderer", "Display", "COLOURS", "WINDOW_NAME", "lost_reason"]
 
 #: the window's title and WM class (X11 ``WM_CLASS`` res_name and res_class), so lab
 #: scripts and window managers find and place it: ``xdotool search --class manctl``
@@ -223,11 +223,26 @@ class Display:
         self.driver = pygame.display.get_driver()
         if self.driver == "x11":
             _x11_plain_title(pygame, WINDOW_NAME)
+            _x11_catch_errors(pygame)
         self.renderer = Renderer(self.size, self.px_per_inch, config.orientation,
                                  config.time_scale_in_per_s)
 
     def flip(self) -> None:
         self._pg.display.flip()
+
+    @staticmethod
+    def lost_reason() -> str | None:
+        """Why the window can no longer be used (:func:`lost_reason`), else None."""
+        return lost_reason()
+
+    def events(self) -> list:
+        """The window's pending events; a quit event is added once the X server has
+        reported the window gone (destroyed by a lab script, ``xdotool windowclose``, or
+        any request of SDL's refused): the session stops as when the window is closed."""
+        evs = self._pg.event.get()
+        if lost_reason() is not None:
+            evs.append(self._pg.event.Event(self._pg.QUIT))
+        return evs
 
     def message(self, title: str, lines: Sequence[str] = (), *, footer: str = "",
                 warn: bool = False) -> None:
@@ -286,3 +301,74 @@ def _x11_plain_title(pygame, title: str) -> None:
         x11.XFlush(dpy)
     except (OSError, ValueError, AttributeError, pygame.error):
         pass  # the UTF-8 title stays; nothing a run depends on
+
+
+# ---------------------------------------------------------------- X errors
+# Xlib's default error handler prints the failed request and calls exit(1); SDL's own
+# handler (set when its X11 driver starts) ends by calling it.  A window destroyed from
+# outside the process (``xdotool windowclose``, a lab script's ``XDestroyWindow``) makes
+# SDL's next request on it fail (BadWindow, BadDrawable): the session would end with
+# exit status 1 and an X dump, its run in progress left unfiled.  The handler below is
+# the process's X error handler once a window is open: it records the first error and
+# returns (Xlib then goes on); :meth:`Display.events` turns it into a quit event, so the
+# session stops resumably and files the run as after a window close.  It calls nothing
+# on the display, as Xlib requires of an error handler, and chains to no earlier
+# handler: SDL saves the handler it replaces each time its video starts, so chaining
+# could call itself again.
+_X_ERROR: dict[str, Any] = {}  # the first X error: {"code", "request", "resource", "ours"}
+_X_WINDOWS: set[int] = set()  # the X window ids of this process's windows
+_X_HANDLER: Any = None  # the ctypes callback (kept alive while Xlib may call it)
+
+_X_ERROR_NAMES = {3: "BadWindow", 4: "BadPixmap", 8: "BadMatch", 9: "BadDrawable",
+                  11: "BadAlloc", 13: "BadGC"}
+
+
+def lost_reason() -> str | None:
+    """Why this process's window can no longer be used, else None.
+
+    ``"window closed"`` when the X server reported the window gone (destroyed from
+    outside); the error's name and request otherwise.
+    """
+    if not _X_ERROR:
+        return None
+    if _X_ERROR["ours"]:
+        return "window closed"
+    name = _X_ERROR_NAMES.get(_X_ERROR["code"], f"error {_X_ERROR['code']}")
+    return f"X server error {name} (request {_X_ERROR['request']}.{_X_ERROR['minor']})"
+
+
+def _x11_catch_errors(pygame) -> None:
+    """Make the X error handler above the process's (X11 only, best effort)."""
+    import ctypes
+
+    global _X_HANDLER
+
+    class XErrorEvent(ctypes.Structure):
+        _fields_ = [("type", ctypes.c_int), ("display", ctypes.c_void_p),
+                    ("resourceid", ctypes.c_ulong), ("serial", ctypes.c_ulong),
+                    ("error_code", ctypes.c_ubyte), ("request_code", ctypes.c_ubyte),
+                    ("minor_code", ctypes.c_ubyte)]
+
+    try:
+        win = pygame.display.get_wm_info().get("window")
+        x11 = ctypes.CDLL("libX11.so.6")  # the library SDL loaded: one handler per process
+    except (OSError, AttributeError, pygame.error):
+        return
+    if win:
+        _X_WINDOWS.add(int(win))
+    if _X_HANDLER is None:
+        proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(XErrorEvent))
+
+        def on_error(dpy, ev) -> int:
+            e = ev.contents
+            if not _X_ERROR:
+                _X_ERROR.update(code=e.error_code, request=e.request_code,
+                                minor=e.minor_code, resource=e.resourceid,
+                                ours=e.resourceid in _X_WINDOWS)
+            return 0
+
+        _X_HANDLER = proto(on_error)
+    x11.XSetErrorHandler.restype = ctypes.c_void_p
+    x11.XSetErrorHandler.argtypes = [type(_X_HANDLER)]
+    _X_ERROR.clear()  # a new window: errors of a closed one are past
+    x11.XSetErrorHandler(_X_HANDLER)

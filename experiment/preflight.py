@@ -188,7 +188,7 @@ class SessionPreflight:
             check = probe(self.spec, self.display, priority=opt.config.priority,
                           spin_s=opt.config.spin_s, worker=self._worker, condition=first)
             if self.screens.stop_reason is not None or check.timing.get("status") == "aborted":
-                raise StopSession(self.screens.stop_reason or "window closed")
+                raise StopSession(self.screens.stop_reason or self.screens.quit_reason())
             rec = {**check.record(), "attempt": attempt}
             opt.log(f"pre-flight timing check ({check.duration_s:.0f} s, condition {first}) "
                     f"{'passed' if check.ok else 'FAILED'}: {check.summary()}")

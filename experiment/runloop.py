@@ -154,7 +154,7 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
     priority : {"normal", "fifo"}
         "fifo": SCHED_FIFO for the control loop where the OS grants it (recorded).
     poll_events : callable, optional
-        Returns pending pygame events (default: ``pygame.event.get`` when a display is
+        Returns pending pygame events (default: the display's ``events()`` when one is
         open, else none).  Esc asks for confirmation (Y/Enter ends the run as
         ``aborted``, N/Esc continues); window close (or SIGTERM, which SDL turns into
         it) ends it as ``aborted``; a lost device ends it as ``invalid``.
@@ -194,9 +194,7 @@ def execute_run(spec: SessionSpec, req: RunRequest, device: InputDevice, *,
     render = display is not None and realtime
     if poll_events is None:
         if display is not None:
-            import pygame
-
-            poll_events = pygame.event.get
+            poll_events = display.events
         else:
             poll_events = list
     use = loop if realtime else "single-thread"

@@ -96,14 +96,21 @@ class Screens:
         self.check_stop()
         if self._pg is None:
             return []
-        evs = self._pg.event.get()
+        evs = self.display.events()  # a window destroyed from outside adds a quit event
         for ev in evs:
             if self.device is not None:
                 self.device.handle_event(ev)
             if ev.type == self._pg.QUIT:
-                self.stop_reason = self.stop_reason or "window closed"
+                self.stop_reason = self.stop_reason or self.quit_reason()
         self.check_stop()
         return evs
+
+    def quit_reason(self) -> str:
+        """Why the window quit: ``"window closed"`` (also when it was destroyed from
+        outside), or the X server error that made it unusable
+        (:func:`experiment.display.lost_reason`)."""
+        lost = self.display.lost_reason() if self.display is not None else None
+        return lost or "window closed"
 
     def notify(self, name: str) -> None:
         if self.on_screen is not None:

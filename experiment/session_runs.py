@@ -134,7 +134,7 @@ class SessionRuns:
         if self.screens.stop_reason is not None or (
                 out.status == "aborted" and "window closed" in str(out.reason)):
             # the run is kept as aborted; the session stops, resumable
-            raise StopSession(self.screens.stop_reason or "window closed")
+            raise StopSession(self.screens.stop_reason or self.screens.quit_reason())
         if out.status == "invalid":
             return self._device_back(m)
         if out.status == "aborted":
