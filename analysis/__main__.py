@@ -4,7 +4,7 @@
   closed-loop DF, crossover).
 * ``subject DIR --out OUT`` — one subject folder → ``OUT/<subject>/`` (tables, report).
 * ``batch ROOT --out OUT`` — every subject under ROOT on Dask (LocalCluster, or
-  ``--scheduler``/``DASK_SCHEDULER_ADDRESS``); exit status 1 when anything failed.
+  ``--scheduler``/``DASK_SCHEDULER_ADDRESS``); exit status 7 when anything failed.
 * ``demo [--out DIR]`` — the main job: a fast headless virtual-operator session of the
   ``bentinck2020`` protocol into a fresh folder, its analysis with every registered
   method, and the report; prints where the report is.
@@ -31,15 +31,11 @@ import sys
 import time
 from pathlib import Path
 
-from hoid.errors import in_range
+from hoid.errors import ArgumentParser, in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
+from hoid.identify.bounds import MAX_POOL_DENSITY
 
 __all__ = ["main"]
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, exit 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _add_analysis_options(p: argparse.ArgumentParser) -> None:
@@ -52,7 +48,7 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="interpolate raw coefficients instead of forcing-normalised ones")
     p.add_argument("--include-incomplete", action="store_true",
                    help="also use runs whose status is partial/aborted/invalid")
-    p.add_argument("--ssid-density", type=in_range("--ssid-density", 1, 50, integer=True), default=None,
+    p.add_argument("--ssid-density", type=in_range("--ssid-density", 1, MAX_POOL_DENSITY, integer=True), default=None,
                    help="SSID candidate-pool density (default: the coarse analysis default)")
     p.add_argument("--operator-model", metavar="KIND", default=None,
                    help="operator equalisation to fit when the plant is not a gain, 1/s or 1/s^2: "
@@ -66,13 +62,13 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
 def _parser() -> argparse.ArgumentParser:
     from hoid import __version__
 
-    p = _Parser(prog="python -m analysis", description="Analysis of preview-tracking run files.",
+    p = ArgumentParser(prog="python -m analysis", description="Analysis of preview-tracking run files.",
                 epilog="examples:\n  python -m analysis subject data/S01 --out results\n"
                        "  python -m analysis batch data --out results --workers 2\n"
                        "  python -m analysis import mapping.toml --out data\n\n" + EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"manctl {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
     r = sub.add_parser("run", help="quick look at one run file", formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog=epilog("python -m analysis run data/S01/S01_SI-ft_meas_01.parquet --json"))
     r.add_argument("file", help="run file (.parquet)")

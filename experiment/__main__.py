@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from hoid.errors import in_range
+from hoid.errors import ArgumentParser, in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
 
 __all__ = ["main"]
@@ -39,11 +39,6 @@ def _subject_id(text: str) -> str:
     return text
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, usage status
-        self.exit(ExitCode.USAGE, f"{self.prog}: error: {message}\n")
-
-
 def _sub(sub, name: str, help: str, *examples: str):
     return sub.add_parser(name, help=help, description=help, epilog=epilog(*examples),
                           formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -52,12 +47,12 @@ def _sub(sub, name: str, help: str, *examples: str):
 def _parser() -> argparse.ArgumentParser:
     from experiment import __version__
 
-    p = _Parser(prog="python -m experiment",
+    p = ArgumentParser(prog="python -m experiment",
                 description="Preview tracking experiments: sessions, devices, calibration, "
                             "replay.", epilog=EXAMPLES + "\n" + EPILOG,
                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"manctl {__version__}")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    sub = p.add_subparsers(dest="cmd", required=True, parser_class=ArgumentParser)
 
     s = _sub(sub, "session", "run (or resume) a subject's session",
              "python -m experiment session --protocol bentinck2020 --subject S01 --data-dir data --config lab.toml",

@@ -8,6 +8,7 @@ the three command lines turn an exception into one line on stderr and an exit st
 
 from __future__ import annotations
 
+import argparse
 import errno
 import os
 import sys
@@ -17,7 +18,7 @@ from hoid.exitcodes import ExitCode
 
 __all__ = ["HoidError", "ParameterError", "DataError", "ProtocolError", "OutputError",
            "check_option", "check_range", "in_range", "exit_status", "error_line", "cli_main",
-           "output_error"]
+           "output_error", "ArgumentParser"]
 
 
 class HoidError(ValueError):
@@ -79,8 +80,6 @@ def in_range(name: str, lo: float, hi: float, unit: str = "", *,
              integer: bool = False) -> Callable[[str], Any]:
     """An ``argparse`` ``type=`` that parses a number and applies :func:`check_range`
     (a value out of range is a usage error, exit status 2, in one line)."""
-    import argparse
-
     def parse(text: str) -> Any:
         try:
             value = int(text) if integer else float(text)
@@ -96,6 +95,15 @@ def in_range(name: str, lo: float, hi: float, unit: str = "", *,
     parse.__name__ = name  # argparse names the type in some messages
     parse.integer = integer  # type: ignore[attr-defined]  # a count, for the CLI vocabulary checks
     return parse
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """:class:`argparse.ArgumentParser` whose refusal of a command line is one line on
+    stderr (``PROG: error: …``, no usage block) and exit status 2 (``USAGE``), like every
+    other refused input of the command lines."""
+
+    def error(self, message: str):
+        self.exit(ExitCode.USAGE, f"{self.prog}: error: {message}\n")
 
 
 #: errors of writing (the output folder), as opposed to reading an input

@@ -80,3 +80,13 @@ def test_every_command_help_ends_with_examples_and_exit_statuses(monkeypatch, pa
         text = _HELP[(package, tuple(argv))]
         assert "examples:" in text and f"python -m {package} {argv[0]}" in text, (package, argv)
         assert "exit status: 0 ok" in text and "4 stopped, resumable" in text, (package, argv)
+
+
+@pytest.mark.parametrize("package", sorted(COMMANDS))
+def test_every_dask_command_takes_a_scheduler_with_its_security_file(monkeypatch, package):
+    # a command that starts a Dask cluster (--workers) also runs on the lab's scheduler,
+    # and a scheduler of several machines is reached over TLS only (docs/analysis.md)
+    for argv in COMMANDS[package]:
+        opts = {o for act in _options(monkeypatch, package, argv) for o in act.option_strings}
+        if "--workers" in opts or "--scheduler" in opts:
+            assert {"--scheduler", "--security"} <= opts, (package, argv)

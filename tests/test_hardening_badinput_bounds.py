@@ -44,7 +44,7 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
         m["forcing"]["target"]["harmonics"] = [k * 10**6 for k in m["forcing"]["target"]["harmonics"]]
         return m
 
-    A, E = ["-m", "analysis"], ["-m", "experiment"]
+    A, E, H = ["-m", "analysis"], ["-m", "experiment"], ["-m", "hoid"]
     d = str(tmp / "d")
     plan = E + ["plan", "--subject", "S01", "--protocol"]
     sess = E + ["session", "--subject", "S01", "--input", "virtual", "--fast", "--quiet",
@@ -87,6 +87,17 @@ def _cases(tmp: Path) -> list[tuple[str, list[str], int, list[str]]]:
         ("ssid-density-1e9", A + ["subject", str(V1 / "S02"), "--ssid-density", "1000000000"], USAGE,
          ["--ssid-density 1000000000", "1 to 50"]),
         ("latin-square-100000", E + ["latin-square", "100000"], USAGE, ["100000", "1 to 64"]),
+        # hoid's command lines refuse in one line too (no usage block); the value is
+        # refused before the data file is opened
+        ("ssid-density-100000", H + ["ssid", str(tmp / "fd.parquet"), "--density", "100000"],
+         USAGE, ["--density 100000", "1 to 50"]),
+        ("ssid-k-best-0", H + ["ssid", str(tmp / "fd.parquet"), "--k-best", "0"], USAGE,
+         ["--k-best 0", "1 to 1000"]),
+        ("study-ssid-density-0", H + ["study", "paper2", "--quick", "--out", str(tmp / "st"),
+                                      "--ssid-density", "0"], USAGE,
+         ["--ssid-density 0", "1 to 50"]),
+        ("identify-unknown-option", H + ["identify", str(tmp / "fd.parquet"), "--no-such"],
+         USAGE, ["unrecognized arguments: --no-such"]),
         ("batch-workers-0", A + ["batch", str(V1), "--out", str(tmp / "b0"), "--workers", "0"],
          USAGE, ["--workers 0", "1 to 1024"]),
         ("batch-threads-0", A + ["batch", str(V1), "--out", str(tmp / "b1"), "--threads", "0"],
@@ -172,5 +183,5 @@ def test_bad_input_corpus_bounds(tmp_path):
     assert not failures, "\n".join(failures)
     # nothing was created by the refused sessions and renders
     assert not (tmp_path / "d").exists() and not (tmp_path / "r.png").exists()
-    assert not (tmp_path / "imp").exists()
+    assert not (tmp_path / "imp").exists() and not (tmp_path / "st").exists()
     assert not (tmp_path / "dcal" / "S01").exists()  # no session.json, no subject folder

@@ -79,6 +79,50 @@ def test_batch_over_tls_with_the_lab_certificate(tls, tmp_path):
     assert (tmp_path / "out" / "S02" / "summary.parquet").is_file()
 
 
+def _frequency_data(path: Path) -> Path:
+    """A FrequencyData file of the Paper II DI preview model (``hoid ssid``'s input)."""
+    from hoid.forcing import load_forcing
+    from hoid.models.operator import PreviewModel
+    from hoid.models.plants import double_integrator
+    from hoid.simulate import simulate_frequency
+
+    model = PreviewModel("DI", "preview")
+    truth = dict(K_e=0.33, T_Le=1.27, tau_v=0.33, omega_nms=7.4, zeta_nms=0.13, K_f=0.95,
+                 tau_f=1.05, T_lf=1.15)
+    simulate_frequency(double_integrator(5.0), model, model.vector(truth),
+                       load_forcing("bentinck2020").targets[0],
+                       meta={"preview_time": 2.0}).to_parquet(path)
+    return path
+
+
+def test_ssid_over_tls_with_the_lab_certificate(tls, tmp_path, capsys):
+    """``hoid ssid`` searches its pool on the TLS scheduler, as typed, with the same
+    answer as in this process; without the lab's certificate it is refused."""
+    import json
+
+    from hoid.ssid.cli import main
+
+    address, lab, other = tls
+    fd = _frequency_data(tmp_path / "fd.parquet")
+    p = _cli("-m", "hoid", "ssid", str(fd), "--density", "1", "--json", "--scheduler", address,
+             "--security", str(lab))
+    assert p.returncode == ExitCode.OK, p.stderr[-2000:]
+    remote = json.loads(p.stdout)
+    assert remote["extra"]["dask_partitions"] >= 1  # the search ran on the cluster's workers
+    capsys.readouterr()
+    assert main([str(fd), "--density", "1", "--json"]) == ExitCode.OK
+    here = json.loads(capsys.readouterr().out)
+    assert "dask_partitions" not in here["extra"]
+    assert remote["params"] == here["params"] and remote["cost"] == here["cost"]
+    rc, line = _main(capsys, "hoid", "ssid", str(fd), "--scheduler", address)
+    assert rc == ExitCode.USAGE and "needs --security" in line
+    rc, line = _main(capsys, "hoid", "ssid", str(fd), "--scheduler", address,
+                     "--security", str(other))
+    assert rc == ExitCode.DATA and "TLS handshake failed" in line
+    rc, line = _main(capsys, "hoid", "ssid", str(fd), "--security", str(lab))
+    assert rc == ExitCode.USAGE and "--security needs --scheduler" in line
+
+
 def _main(capsys, module: str, *argv: str) -> tuple[int, str]:
     """The command line in this process (as typed, without the interpreter start-up)."""
     import importlib

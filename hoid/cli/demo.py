@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from hoid.errors import cli_main
+from hoid.errors import ArgumentParser, cli_main
 from hoid.models.operator import PreviewModel
 from hoid.models.remnant import RemnantSpec
 from hoid.protocol import load_protocol
@@ -53,9 +53,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hoid demo", description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=epilog("python -m hoid demo --protocol bentinck2020",
-                                               "python -m hoid demo --protocol my_protocol.toml --seed 3"))
+    ap = ArgumentParser(prog="python -m hoid demo", description=__doc__.splitlines()[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog=epilog("python -m hoid demo --protocol bentinck2020",
+                                      "python -m hoid demo --protocol my_protocol.toml --seed 3"))
     ap.add_argument("--protocol", default="bentinck2020", help="protocol name or TOML path")
     ap.add_argument("--seed", type=int, default=0, help="remnant seed")
     args = ap.parse_args(argv)

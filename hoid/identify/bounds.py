@@ -15,7 +15,12 @@ from typing import Mapping
 
 from hoid.models.operator import ParameterSpec
 
-__all__ = ["task_spec", "BOUNDS_SOURCE"]
+__all__ = ["task_spec", "BOUNDS_SOURCE", "MAX_POOL_DENSITY"]
+
+#: largest SSID candidate-pool density d_CP (Paper I Eq. 20) the suite accepts: 12 is
+#: the Paper II Table III pool, whose DI search already takes minutes; 50 leaves room
+#: for finer studies, while a larger value describes a pool no search ends on
+MAX_POOL_DENSITY = 50
 
 BOUNDS_SOURCE = ("Paper II Table III; tau_f upper limit capped at the preview time shown "
                  "(hoid.identify.bounds)")

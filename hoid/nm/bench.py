@@ -152,12 +152,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    from hoid.errors import check_option
+    from hoid.errors import ArgumentParser, check_option
     from hoid.identify.rows import METHODS
 
-    p = argparse.ArgumentParser(prog="python -m hoid bench nm", description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog=epilog("python -m hoid bench nm --methods all",
-                                              "python -m hoid bench nm --realisations 40 --json"))
+    p = ArgumentParser(prog="python -m hoid bench nm", description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog=epilog("python -m hoid bench nm --methods all",
+                                     "python -m hoid bench nm --realisations 40 --json"))
     p.add_argument("--methods", default="U2_td", help="comma-separated NM methods or 'all' (default U2_td)")
     p.add_argument("--plant", choices=("SI", "DI"), default="DI", help="plant (default: %(default)s)")
     p.add_argument("--starts", type=int, default=100, help="random Nelder-Mead starts (default: %(default)s)")

@@ -14,18 +14,18 @@ import argparse
 import json
 import sys
 
-from hoid.errors import HoidError, cli_main
+from hoid.errors import ArgumentParser, HoidError, cli_main
 from hoid.exitcodes import epilog
 
 __all__ = ["main", "build_parser"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m hoid identify",
-                                description="identify operator parameters from a frequency-data file",
-                                formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog=epilog("python -m hoid identify fd.parquet --methods U2_td,OLDF",
-                                              "python -m hoid identify fd.parquet --starts 200 --polish --json"))
+    p = ArgumentParser(prog="python -m hoid identify",
+                       description="identify operator parameters from a frequency-data file",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog=epilog("python -m hoid identify fd.parquet --methods U2_td,OLDF",
+                                     "python -m hoid identify fd.parquet --starts 200 --polish --json"))
     p.add_argument("data", help="frequency-data Parquet file")
     p.add_argument("--methods", default="all",
                    help="comma-separated method names (exact, e.g. U2_td,OLDF) or 'all' (default)")

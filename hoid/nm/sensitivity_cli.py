@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from hoid.errors import ParameterError, cli_main
+from hoid.errors import ArgumentParser, ParameterError, cli_main
 from hoid.exitcodes import epilog
 
 __all__ = ["main"]
@@ -23,10 +23,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hoid sensitivity",
-                                description="parameter sensitivity of the cost functions (App. 5)",
-                                formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog=epilog("python -m hoid sensitivity --plant DI --figure sens.png"))
+    p = ArgumentParser(prog="python -m hoid sensitivity",
+                       description="parameter sensitivity of the cost functions (App. 5)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog=epilog("python -m hoid sensitivity --plant DI --figure sens.png"))
     p.add_argument("--plant", choices=("SI", "DI", "both"), default="both", help="plant(s) (default: %(default)s)")
     p.add_argument("--factors", default="1.1,1.33,2,4", help="comma-separated f_theta values")
     p.add_argument("--figure", type=Path, default=None,

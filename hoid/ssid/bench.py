@@ -183,11 +183,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hoid bench ssid",
-                                 description="SSID pool-search benchmark (default: full Paper II pool)",
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=epilog("python -m hoid bench ssid --plant DI",
-                                               "python -m hoid bench ssid --vs-baseline --serial --repeats 3 --json"))
+    from hoid.errors import ArgumentParser
+
+    ap = ArgumentParser(prog="python -m hoid bench ssid",
+                        description="SSID pool-search benchmark (default: full Paper II pool)",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog=epilog("python -m hoid bench ssid --plant DI",
+                                      "python -m hoid bench ssid --vs-baseline --serial --repeats 3 --json"))
     ap.add_argument("--plant", choices=("SI", "DI"), default="DI", help="plant (default: %(default)s)")
     ap.add_argument("--density", type=int, help="Paper I d_CP (default: the full pool = 12)")
     ap.add_argument("--noise", type=float, default=0.2, help="relative complex noise on H")

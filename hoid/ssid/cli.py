@@ -1,5 +1,9 @@
 """``python -m hoid ssid DATA [--density D | --pool FILE] [--json]`` — SSID on a
-frequency-data file (``FrequencyData`` Parquet, e.g. written by ``analysis``)."""
+frequency-data file (``FrequencyData`` Parquet, e.g. written by ``analysis``).
+
+The pool search runs in this process, on a local Dask cluster (``--workers N``,
+loopback only) or on an existing scheduler (``--scheduler tls://HOST:PORT --security
+FILE``, :func:`hoid.parallel.connect`: several machines talk over TLS only)."""
 
 from __future__ import annotations
 
@@ -7,21 +11,25 @@ import argparse
 import json
 import sys
 
-from hoid.errors import cli_main
+from hoid.errors import ArgumentParser, cli_main, in_range
 from hoid.exitcodes import epilog
 
 __all__ = ["main", "build_parser"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m hoid ssid",
-                                 description="Subsystem identification (Paper I Sec. III) of the "
-                                             "preview/pursuit model from H_cl,t = X/F_t.", formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=epilog("python -m hoid ssid results/S01/DI-ft/frequency_data.parquet --density 5",
-                                               "python -m hoid ssid fd.parquet --workers 2 --json"))
+    from hoid.identify.bounds import MAX_POOL_DENSITY
+
+    ap = ArgumentParser(prog="python -m hoid ssid",
+                        description="Subsystem identification (Paper I Sec. III) of the "
+                                    "preview/pursuit model from H_cl,t = X/F_t.", formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog=epilog("python -m hoid ssid results/S01/DI-ft/frequency_data.parquet --density 5",
+                                      "python -m hoid ssid fd.parquet --workers 2 --json",
+                                      "python -m hoid ssid fd.parquet --scheduler tls://lab1:8786 --security /etc/manctl/dask.toml"))
     ap.add_argument("data", help="FrequencyData Parquet file")
     g = ap.add_mutually_exclusive_group()
-    g.add_argument("--density", type=int, help="Paper I pool density d_CP (12 = full pool)")
+    g.add_argument("--density", type=in_range("--density", 1, MAX_POOL_DENSITY, integer=True),
+                   help=f"Paper I pool density d_CP (12 = full pool; at most {MAX_POOL_DENSITY})")
     g.add_argument("--pool", help="pool JSON file (grids, or limits + steps, or density)")
     ap.add_argument("--display", choices=("preview", "pursuit"),
                     help="default: preview if the data's preview time > 0")
@@ -30,12 +38,19 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--alpha-positive", action="store_true", help="keep only alpha > 0")
     ap.add_argument("--dtype", choices=("float64", "float32"), default="float64",
                     help="screening precision (the answer is re-checked in float64)")
-    ap.add_argument("--k-best", type=int, default=10, help="number of best entries reported")
+    ap.add_argument("--k-best", type=in_range("--k-best", 1, 1000, integer=True), default=10,
+                    help="number of best entries reported (1..1000)")
     ap.add_argument("--workers", type=int, default=0,
                     help="run on a local Dask cluster with this many workers (default 0: in this "
                          "process, on numba threads)")
     ap.add_argument("--dashboard", action="store_true",
                     help="with --workers: serve the Dask dashboard on loopback, print its URL")
+    ap.add_argument("--scheduler", metavar="ADDRESS",
+                    help="search on an existing Dask scheduler: tls://HOST:PORT with --security, "
+                         "or tcp://127.0.0.1:PORT (instead of --workers)")
+    ap.add_argument("--security", metavar="FILE",
+                    help="TOML file naming the lab's CA certificate and this machine's "
+                         "certificate and key (ca_file, cert, key) for a tls:// scheduler")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     return ap
 
@@ -53,7 +68,11 @@ def _main(argv: list[str] | None) -> int:
     data = read_parquet(args.data)
     pool = CandidatePool.from_file(args.pool) if args.pool else None
     client = cluster = None
-    if args.workers:
+    if args.scheduler or args.security is not None:
+        from hoid.parallel import connect
+
+        client, cluster = connect(args.scheduler, security=args.security)
+    elif args.workers:
         from hoid.parallel import connect
 
         client, cluster = connect(n_workers=args.workers, dashboard=args.dashboard)
@@ -65,8 +84,9 @@ def _main(argv: list[str] | None) -> int:
                    dtype=args.dtype, k_best=args.k_best, client=client)
     finally:
         if client is not None:
-            client.close()
-            cluster.close()
+            from hoid.parallel import close
+
+            close(client, cluster)
     if args.json:
         print(json.dumps(res.to_dict()))
         return 0

@@ -32,6 +32,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from hoid.errors import DataError, ParameterError, check_option
+from hoid.identify.bounds import MAX_POOL_DENSITY
 from hoid.models.parameters import PARAMETER_UNITS
 
 __all__ = [
@@ -160,8 +161,10 @@ class CandidatePool:
                      initial_steps: Mapping[str, int] | None = None,
                      display: str = "preview") -> "CandidatePool":
         """Paper I Eqs. 20–21: ``n_θ = n_θ,1 · d_CP`` steps (d_CP = 12 is the full pool)."""
-        if int(density) != density or density < 1:
-            raise ParameterError(f"pool density d_CP={density!r} must be a positive integer")
+        if isinstance(density, bool) or int(density) != density \
+                or not 1 <= density <= MAX_POOL_DENSITY:
+            raise ParameterError(f"pool density d_CP={density!r} is not allowed; allowed: an "
+                                 f"integer from 1 to {MAX_POOL_DENSITY}")
         n1 = dict(_reference_defaults()[2])
         n1.update(initial_steps or {})
         steps = {k: int(v) * int(density) for k, v in n1.items()}

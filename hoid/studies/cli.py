@@ -19,8 +19,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from hoid.errors import HoidError, ParameterError, cli_main
+from hoid.errors import ArgumentParser, HoidError, ParameterError, cli_main, in_range
 from hoid.exitcodes import epilog, ExitCode
+from hoid.identify.bounds import MAX_POOL_DENSITY
 from hoid.studies.spec import DEFAULT_PROTOCOL, INTERPOLATIONS
 
 __all__ = ["main", "build_parser"]
@@ -39,12 +40,12 @@ def _names(text: str) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m hoid study", description=__doc__.split("\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter,
-                                 epilog=epilog("python -m hoid study paper2 --out studies/paper2",
-                                               "python -m hoid study paper1 --realisations 10 --workers 2",
-                                               "python -m hoid study paper2 --disturbance-scaling plant_input --quick",
-                                               "python -m hoid study paper2 --interpolation polar --quick"))
+    ap = ArgumentParser(prog="python -m hoid study", description=__doc__.split("\n")[0],
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog=epilog("python -m hoid study paper2 --out studies/paper2",
+                                      "python -m hoid study paper1 --realisations 10 --workers 2",
+                                      "python -m hoid study paper2 --disturbance-scaling plant_input --quick",
+                                      "python -m hoid study paper2 --interpolation polar --quick"))
     ap.add_argument("study", choices=("paper2", "paper1", "umethods", "forcing"),
                     help="forcing: the key paper2 cells for every forcing set x disturbance scaling")
     ap.add_argument("--quick", action="store_true", help="small version for tests and CI")
@@ -64,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--noise-ratios", type=_floats, help="comma list (default 0,0.25,0.5,0.75)")
     ap.add_argument("--methods", type=_names, help="comma list of registered methods (paper2, umethods)")
     ap.add_argument("--densities", type=_ints, help="paper1: comma list of d_CP (default 1,2,3,4,5,7,10,12 as the thesis)")
-    ap.add_argument("--ssid-density", type=int, default=12,
+    ap.add_argument("--ssid-density", type=in_range("--ssid-density", 1, MAX_POOL_DENSITY, integer=True),
+                    default=12,
                     help="paper2: SSID pool density d_CP (default 12: the Paper II Table III pool)")
     ap.add_argument("--polish", action="store_true",
                     help="also run every Nelder-Mead method with the polish step (<method>_polish)")

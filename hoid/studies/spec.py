@@ -36,6 +36,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from hoid.errors import ParameterError, check_option
+from hoid.identify.bounds import MAX_POOL_DENSITY
 from hoid.models.plants import PLANT_GAIN
 from hoid.models.remnant import DEFAULT_T_LR
 
@@ -378,8 +379,9 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
     if name == "paper1":
         dens = tuple(densities) if densities is not None else ((1, 2) if quick else PAPER1_DEFAULT_DENSITIES)
         for d in dens:
-            if isinstance(d, bool) or int(d) != d or d < 1:
-                raise ParameterError(f"density d_CP={d!r} must be an integer >= 1")
+            if isinstance(d, bool) or int(d) != d or not 1 <= d <= MAX_POOL_DENSITY:
+                raise ParameterError(f"density d_CP={d!r} is not allowed; allowed: an integer "
+                                     f"from 1 to {MAX_POOL_DENSITY}")
         window = {"DI": {k: list(v) for k, v in paper1_di_window().items()}}
 
         def p1_options(d: int) -> dict[str, Any]:

@@ -88,7 +88,7 @@ def test_spec_options_and_errors():
     assert s.fingerprint() != build_study("paper2", quick=True, methods=["SSID", "U2_td"]).fingerprint()
     with pytest.raises(ParameterError, match="study='paper3'"):
         build_study("paper3")
-    with pytest.raises(ParameterError, match="density d_CP=0"):
+    with pytest.raises(ParameterError, match="density d_CP=0 is not allowed; allowed: an integer from 1 to 50"):
         build_study("paper1", densities=[0])
     with pytest.raises(ParameterError, match=r"noise ratio 1\.0"):
         build_study("umethods", noise_ratios=[1.0])
