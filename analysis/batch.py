@@ -5,8 +5,10 @@
   ``scheduler=ADDRESS`` or the ``DASK_SCHEDULER_ADDRESS`` environment variable.
 * Failure isolation: each subject is one task that catches its own errors; a bad file
   is listed in that subject's issues, a failing subject in the batch summary with its
-  error.  :attr:`BatchSummary.ok` is False when any subject failed or any file was
-  refused; the command line turns that into exit status 1.
+  error.  A subject folder holding another folder's run (the same data checksum,
+  :func:`analysis.checks.shared_runs`) fails before any work: a run is counted once.
+  :attr:`BatchSummary.ok` is False when any subject failed or any file was refused;
+  the command line turns that into exit status 7 (``ExitCode.PARTIAL``).
 * Incremental: a subject whose inputs (content hash of its run files and manifest, and
   the analysis options) are unchanged since its last successful analysis is skipped
   unless ``force=True``.
@@ -28,6 +30,7 @@ from typing import Any, Mapping, Sequence
 
 import pandas as pd
 
+from analysis.checks import shared_runs
 from hoid.errors import DataError
 
 __all__ = ["discover_subjects", "input_hash", "analyse_one", "run_batch", "BatchSummary", "COHORT_DIR"]
@@ -230,9 +233,11 @@ def write_cohort(out: str | os.PathLike, status: pd.DataFrame, *, report: bool =
 
     out = Path(out)
     tables: dict[str, pd.DataFrame] = {}
+    # a failed subject's folder may hold an earlier result: it is not counted
+    used = status.loc[status["status"] != "failed", "subject"]
     for name in TABLES:
         parts = []
-        for subj in status["subject"]:
+        for subj in used:
             p = out / subj / f"{name}.parquet"
             if p.is_file():
                 parts.append(pd.read_parquet(p))
@@ -298,10 +303,16 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         raise DataError(f"{root}: no subject folders with run files found")
     Path(out).mkdir(parents=True, exist_ok=True)
     records: list[dict[str, Any]] = []
-    todo = list(folders)
+    # a run held by two subject folders is counted once: the copy is not analysed
+    shared = shared_runs(folders)
+    for f in folders:
+        if f.name in shared:
+            records.append({"subject": f.name, "status": "failed", "message": shared[f.name],
+                            "wall_time": 0.0, "input_hash": "", "n_issues": 1})
+    todo = [f for f in folders if f.name not in shared]
     if not force:  # unchanged subjects are settled here, without a cluster
-        todo = []
-        for f in folders:
+        candidates, todo = todo, []
+        for f in candidates:
             t1 = time.perf_counter()
             try:
                 rec = unchanged_record(f, out, input_hash(f, dict(options)))
@@ -318,7 +329,8 @@ def run_batch(root: str | os.PathLike, out: str | os.PathLike, *, scheduler: str
         summary = BatchSummary(records, Path(out), 0.0, "no cluster (all subjects unchanged)",
                                notes=skipped_folders(root))
         cohort = Path(out) / COHORT_DIR
-        if (cohort / "status.parquet").is_file() and (not report or (cohort / "report.html").is_file()):
+        if not shared and (cohort / "status.parquet").is_file() \
+                and (not report or (cohort / "report.html").is_file()):
             summary.cohort_dir = cohort   # nothing changed: the cohort outputs stand
         else:
             summary.cohort_dir = write_cohort(out, summary.frame(), report=report)

@@ -15,6 +15,11 @@ plant.  Before a subject's runs are averaged:
 * a format version 1 file (written before data checksums) is used but listed as
   unverifiable.
 
+Across the subjects of a batch (:func:`shared_runs`): a run (its data checksum) is in one
+subject folder only.  A folder that holds another subject's run (``cp -r d/S02 d/B3``)
+is not analysed; when the run's own subject id cannot tell which folder is its own
+(both or neither folder is of its id), neither folder is.
+
 Each refusal is one line naming the file (``SubjectRuns.errors``).  The per-file checks
 (samples against their own metadata: ``e = f_t − x``, ``f_t`` = the declared forcing) are
 :func:`experiment.runfile.checks.check_signals`, made by :func:`analysis.loading.load_run`.
@@ -24,12 +29,13 @@ from __future__ import annotations
 
 import json
 from collections import Counter
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 __all__ = ["refuse_foreign", "refuse_duplicates", "refuse_inconsistent",
-           "unverifiable"]
+           "unverifiable", "shared_runs"]
 
 UNVERIFIABLE = ("format version 1 (written before data checksums): its data cannot be "
                 "verified against changes")
@@ -62,6 +68,58 @@ def refuse_duplicates(runs: Sequence[Any], seen: dict[str, str]) -> tuple[list[A
         seen[key] = r.path.name
         keep.append(r)
     return keep, errors
+
+
+def _measurement_checksums(folder: Path) -> list[tuple[str, Path, str]]:
+    """``(data checksum, file, subject id in the file)`` of each measurement run file in
+    ``folder``; files that cannot be read are left to the subject's own checks."""
+    from experiment.runfile import data_checksum, read_meta, read_run
+    from hoid.errors import DataError
+
+    out = []
+    for p in sorted(folder.glob("*.parquet")):
+        try:
+            meta = read_meta(p)  # the footer only
+            if meta.get("phase") != "measurement":
+                continue
+            key = meta.get("data_sha256") or data_checksum(read_run(p).columns)  # format 1
+        except (DataError, OSError):
+            continue
+        out.append((key, p, str(meta.get("subject"))))
+    return out
+
+
+def shared_runs(folders: Sequence[Path]) -> dict[str, str]:
+    """Subject folders (by name) that hold a measurement run another folder of
+    ``folders`` holds too (the same data checksum), each with one line naming both
+    files.
+
+    The folder whose name is not the run's subject id is the copy; when that does not
+    tell (both folders, or neither, are of the run's id: the ids were rewritten) both
+    are named, as neither can be told to be the original.
+    """
+    holders: dict[str, list[tuple[Path, Path, str]]] = {}
+    for folder in folders:
+        for key, p, subject in _measurement_checksums(Path(folder)):
+            holders.setdefault(key, []).append((Path(folder), p, subject))
+    lines: dict[str, list[str]] = {}
+    for key, held in holders.items():
+        if len({f for f, _, _ in held}) < 2:
+            continue  # one folder: the subject's own duplicate check (refuse_duplicates)
+        home = [h for h in held if h[0].name == h[2]]
+        own = home[0] if len({f for f, _, _ in home}) == 1 else None
+        for folder, p, subject in held:
+            if own is not None and folder == own[0]:
+                continue
+            other = own if own is not None else next(h for h in held if h[0] != folder)
+            why = (f"its subject id is {own[2]!r}" if own is not None else
+                   "the run's subject id cannot tell which folder is its own")
+            lines.setdefault(folder.name, []).append(
+                f"{p}: the same run as {other[1]} (data checksum {key[:12]}…; {why}); "
+                f"allowed: each run in one subject folder, so subject {folder.name} is not "
+                "analysed")
+    return {name: ls[0] + (f" (and {len(ls) - 1} more runs that other folders hold)"
+                           if len(ls) > 1 else "") for name, ls in lines.items()}
 
 
 def _plant(r: Any) -> str:

@@ -76,6 +76,48 @@ def test_a_copied_subject_folder_is_refused_and_batch_fails_it(subject, tmp_path
     assert f"{root / '.hidden'}: not analysed: a hidden folder" in out
 
 
+def test_a_run_in_two_subject_folders_is_counted_once_in_a_batch(subject, tmp_path, capsys):
+    """``cp -r d/S01 d/B3`` after S01 was analysed, B3 holding an earlier result of its
+    own: B3 fails (exit 7) in one line naming its file and S01's, and the cohort counts
+    S01's runs once."""
+    from analysis.__main__ import main
+
+    root, out = subject.parent, tmp_path / "out"
+    argv = ["batch", str(root), "--out", str(out), "--workers", "1", "--no-processes",
+            "--quiet", "--no-report", "--methods", "CLDF_t"]
+    assert main(argv) == ExitCode.OK
+    n_rows = len(pd.read_parquet(out / "_cohort" / "summary.parquet"))
+    shutil.copytree(subject, root / "B3")
+    shutil.copytree(out / "S01", out / "B3")  # what an earlier batch left for B3
+    capsys.readouterr()
+    assert main(argv) == ExitCode.PARTIAL
+    text = capsys.readouterr().out
+    status = pd.read_csv(out / "_cohort" / "status.csv").set_index("subject")
+    assert status.loc["S01", "status"] == "unchanged" and status.loc["B3", "status"] == "failed"
+    line = next(x for x in text.splitlines() if x.strip().startswith("B3 "))
+    first = _runs(subject, "DI-ft")[0]
+    assert (f"{root / 'B3' / first.name}: the same run as {first} (data checksum" in line
+            and "its subject id is 'S01'" in line and "subject B3 is not analysed" in line), line
+    assert "(and 5 more runs that other folders hold)" in line
+    summary = pd.read_parquet(out / "_cohort" / "summary.parquet")
+    assert set(summary["subject"]) == {"S01"} and len(summary) == n_rows
+
+
+def test_a_run_whose_ids_were_rewritten_names_both_folders(subject, tmp_path):
+    from analysis.checks import shared_runs
+
+    src = _runs(subject, "SI-ftfd")[0]
+    (tmp_path / "S02").mkdir()
+    twin = _rewrite(src, tmp_path / "S02" / src.name.replace("S01", "S02"),
+                    meta_update={"subject": "S02"})  # the same samples, another subject id
+    found = shared_runs([subject, tmp_path / "S02"])
+    assert sorted(found) == ["S01", "S02"]
+    assert found["S01"].startswith(f"{src}: the same run as {twin}")
+    assert found["S02"].startswith(f"{twin}: the same run as {src}")
+    assert all("cannot tell which folder is its own" in m for m in found.values())
+    assert shared_runs([subject]) == {}  # within one folder: refuse_duplicates' case
+
+
 def test_a_run_of_another_subject_is_refused(subject):
     victim = _runs(subject, "DI-ft")[1]
     _replace(victim, meta_update={"subject": "S09"})
