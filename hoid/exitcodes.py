@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["ExitCode", "EPILOG", "epilog"]
+__all__ = ["ExitCode", "MEANINGS", "EPILOG", "epilog"]
 
 
 class ExitCode(IntEnum):
@@ -26,7 +26,8 @@ class ExitCode(IntEnum):
     RESUMABLE = 4
     #: the input device was lost and not reconnected (the session can be resumed)
     DEVICE_LOST = 5
-    #: an output could not be written (disk full, read-only folder, I/O error)
+    #: an output could not be written (disk full, read-only folder, I/O error), or the
+    #: subject folder is in use by another session, resume or recover (its lock)
     IO = 6
     #: some items of a batch failed (the others were processed; each failure is reported)
     PARTIAL = 7
@@ -36,12 +37,22 @@ class ExitCode(IntEnum):
     INTERRUPTED = 130
 
 
-EPILOG = (
-    "exit status: 0 ok, 1 internal error, 2 usage error, 3 invalid input (file, key or "
-    "value), 4 stopped, resumable, 5 input device lost, 6 output not writable (disk full, "
-    "read-only), 7 some items of a batch failed, 8 timing target not met (bench: NOT READY), "
-    "130 interrupted"
-)
+#: what each status means, as every command line's ``--help`` epilog lists it
+MEANINGS: dict[ExitCode, str] = {
+    ExitCode.OK: "ok",
+    ExitCode.INTERNAL: "internal error",
+    ExitCode.USAGE: "usage error",
+    ExitCode.DATA: "invalid input (file, key or value)",
+    ExitCode.RESUMABLE: "stopped, resumable",
+    ExitCode.DEVICE_LOST: "input device lost",
+    ExitCode.IO: "output not writable (disk full, read-only, or the subject folder in use by "
+                 "another session, resume or recover)",
+    ExitCode.PARTIAL: "some items of a batch failed",
+    ExitCode.TIMING: "timing target not met (bench: NOT READY)",
+    ExitCode.INTERRUPTED: "interrupted",
+}
+
+EPILOG = "exit status: " + ", ".join(f"{int(c)} {m}" for c, m in MEANINGS.items())
 
 
 def epilog(*examples: str) -> str:

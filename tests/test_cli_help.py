@@ -90,3 +90,34 @@ def test_every_dask_command_takes_a_scheduler_with_its_security_file(monkeypatch
         opts = {o for act in _options(monkeypatch, package, argv) for o in act.option_strings}
         if "--workers" in opts or "--scheduler" in opts:
             assert {"--scheduler", "--security"} <= opts, (package, argv)
+
+
+def test_every_epilog_lists_the_exit_statuses_the_code_returns():
+    """The epilog of each command line is made from hoid.exitcodes, lists every status,
+    and names the lock refusal (a subject folder in use) under the status it returns."""
+    import re
+    from pathlib import Path
+
+    from experiment.runfile.lock import SubjectBusyError
+    from hoid.errors import exit_status
+    from hoid.exitcodes import EPILOG, MEANINGS, ExitCode
+
+    assert set(MEANINGS) == set(ExitCode)
+    listed = [int(n) for n in re.findall(r"(?:^exit status: |, )(\d+) ", EPILOG)]
+    assert listed == [int(c) for c in ExitCode], listed
+    busy = exit_status(SubjectBusyError("d/S01: in use by pid 1 on host h", {}))
+    assert busy == ExitCode.IO and "subject folder in use by another session" in MEANINGS[busy]
+    root = Path(__file__).resolve().parents[1]
+    for package, argv in (("experiment", ["session"]), ("experiment", ["recover"]),
+                          ("experiment", []), ("analysis", ["batch"]), ("hoid", ["ssid"])):
+        main = importlib.import_module(f"{package}.__main__").main
+        out = io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
+            try:
+                code = main(argv + ["--help"])
+            except SystemExit as exc:  # argparse's help action
+                code = exc.code
+        assert code == 0 and EPILOG in out.getvalue(), (package, argv, out.getvalue()[-600:])
+    docs = " ".join((root / "docs" / "experiment.md").read_text().split())
+    assert "6 output not writable" in docs and "the subject folder in use by another session" \
+        in docs[docs.index("6 output not writable"):][:400]
