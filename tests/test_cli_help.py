@@ -28,6 +28,13 @@ def _options(monkeypatch, package: str, argv: list[str]) -> list[argparse.Action
         return act
 
     monkeypatch.setattr(argparse.ArgumentParser, "add_argument", add)
+    _HELP[(package, tuple(argv))] = _help(package, argv)
+    monkeypatch.undo()
+    return seen
+
+
+def _help(package: str, argv: list[str]) -> str:
+    """What ``package``'s ``main(argv + ['--help'])`` prints (exit status 0)."""
     main = importlib.import_module(f"{package}.__main__").main
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
@@ -37,9 +44,7 @@ def _options(monkeypatch, package: str, argv: list[str]) -> list[argparse.Action
             code = exc.code
     assert code == 0, (package, argv)
     assert "usage" in out.getvalue().lower(), (package, argv)
-    monkeypatch.undo()
-    _HELP[(package, tuple(argv))] = out.getvalue()
-    return seen
+    return out.getvalue()
 
 
 _HELP: dict[tuple[str, tuple[str, ...]], str] = {}
@@ -110,14 +115,8 @@ def test_every_epilog_lists_the_exit_statuses_the_code_returns():
     root = Path(__file__).resolve().parents[1]
     for package, argv in (("experiment", ["session"]), ("experiment", ["recover"]),
                           ("experiment", []), ("analysis", ["batch"]), ("hoid", ["ssid"])):
-        main = importlib.import_module(f"{package}.__main__").main
-        out = io.StringIO()
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-            try:
-                code = main(argv + ["--help"])
-            except SystemExit as exc:  # argparse's help action
-                code = exc.code
-        assert code == 0 and EPILOG in out.getvalue(), (package, argv, out.getvalue()[-600:])
+        text = _help(package, argv)
+        assert EPILOG in text, (package, argv, text[-600:])
     docs = " ".join((root / "docs" / "experiment.md").read_text().split())
     assert "6 output not writable" in docs and "the subject folder in use by another session" \
         in docs[docs.index("6 output not writable"):][:400]
