@@ -28,6 +28,13 @@ def _options(monkeypatch, package: str, argv: list[str]) -> list[argparse.Action
         return act
 
     monkeypatch.setattr(argparse.ArgumentParser, "add_argument", add)
+    _HELP[(package, tuple(argv))] = _help(package, argv)
+    monkeypatch.undo()
+    return seen
+
+
+def _help(package: str, argv: list[str]) -> str:
+    """What ``package``'s ``main(argv + ['--help'])`` prints (exit status 0)."""
     main = importlib.import_module(f"{package}.__main__").main
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
@@ -37,9 +44,7 @@ def _options(monkeypatch, package: str, argv: list[str]) -> list[argparse.Action
             code = exc.code
     assert code == 0, (package, argv)
     assert "usage" in out.getvalue().lower(), (package, argv)
-    monkeypatch.undo()
-    _HELP[(package, tuple(argv))] = out.getvalue()
-    return seen
+    return out.getvalue()
 
 
 _HELP: dict[tuple[str, tuple[str, ...]], str] = {}
@@ -80,3 +85,38 @@ def test_every_command_help_ends_with_examples_and_exit_statuses(monkeypatch, pa
         text = _HELP[(package, tuple(argv))]
         assert "examples:" in text and f"python -m {package} {argv[0]}" in text, (package, argv)
         assert "exit status: 0 ok" in text and "4 stopped, resumable" in text, (package, argv)
+
+
+@pytest.mark.parametrize("package", sorted(COMMANDS))
+def test_every_dask_command_takes_a_scheduler_with_its_security_file(monkeypatch, package):
+    # a command that starts a Dask cluster (--workers) also runs on the lab's scheduler,
+    # and a scheduler of several machines is reached over TLS only (docs/analysis.md)
+    for argv in COMMANDS[package]:
+        opts = {o for act in _options(monkeypatch, package, argv) for o in act.option_strings}
+        if "--workers" in opts or "--scheduler" in opts:
+            assert {"--scheduler", "--security"} <= opts, (package, argv)
+
+
+def test_every_epilog_lists_the_exit_statuses_the_code_returns():
+    """The epilog of each command line is made from hoid.exitcodes, lists every status,
+    and names the lock refusal (a subject folder in use) under the status it returns."""
+    import re
+    from pathlib import Path
+
+    from experiment.runfile.lock import SubjectBusyError
+    from hoid.errors import exit_status
+    from hoid.exitcodes import EPILOG, MEANINGS, ExitCode
+
+    assert set(MEANINGS) == set(ExitCode)
+    listed = [int(n) for n in re.findall(r"(?:^exit status: |, )(\d+) ", EPILOG)]
+    assert listed == [int(c) for c in ExitCode], listed
+    busy = exit_status(SubjectBusyError("d/S01: in use by pid 1 on host h", {}))
+    assert busy == ExitCode.IO and "subject folder in use by another session" in MEANINGS[busy]
+    root = Path(__file__).resolve().parents[1]
+    for package, argv in (("experiment", ["session"]), ("experiment", ["recover"]),
+                          ("experiment", []), ("analysis", ["batch"]), ("hoid", ["ssid"])):
+        text = _help(package, argv)
+        assert EPILOG in text, (package, argv, text[-600:])
+    docs = " ".join((root / "docs" / "experiment.md").read_text().split())
+    assert "6 output not writable" in docs and "the subject folder in use by another session" \
+        in docs[docs.index("6 output not writable"):][:400]
