@@ -114,10 +114,12 @@ def _parser() -> argparse.ArgumentParser:
                         epilog=epilog("python -m analysis import mapping.toml --out data --dry-run",
                                       "python -m analysis import mapping.toml --out data"))
     im.add_argument("mapping", help="TOML mapping (see docs/analysis.md, 'Bring your own data')")
-    im.add_argument("--out", required=True, help="data folder; DATA_DIR/<subject>/ is written or added to")
+    im.add_argument("--out", required=True,
+                    help="data folder; DATA_DIR/<subject>/ is written or added to under the subject's lock "
+                         "(refused, exit status 6, while a session, resume, recover or import uses it)")
     im.add_argument("--dry-run", action="store_true",
                     help="print per trial what would be written (subject, condition, duration, rate, "
-                         "run-in, forcing check, signs); write nothing")
+                         "run-in, forcing check, signs) and whether the folder is in use; write nothing")
     im.add_argument("--on-duplicate", choices=["skip", "refuse"], default=None,
                     help="a trial imported before (same source checksum and trial, or run_id): skip it "
                          "with one line, or refuse the import (default: the mapping's on_duplicate, else skip)")

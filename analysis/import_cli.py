@@ -17,9 +17,12 @@ def run_import(a) -> int:
     """Import (or, with ``--dry-run``, only check and print) the trials of a mapping.
 
     Exit status: 0 written (duplicates skipped are listed on stderr), 3 a fault (one line;
-    nothing written), 6 the data folder not writable.
+    nothing written), 6 the data folder not writable or the subject folder in use by a
+    session, resume, recover or import (one line naming it; nothing written).  A dry run
+    takes no lock and says in its last line when the folder is in use.
     """
     from analysis.importing import import_recordings
+    from experiment.runfile.lock import describe_holder
     from hoid.errors import DataError, output_error
 
     try:
@@ -45,8 +48,13 @@ def run_import(a) -> int:
                   f"disturbance {('sign ' + _sign(pr.spec.disturbance_sign)) if d else 'none'} {fate}")
         for label, line in res.refused:
             print(f"refused: {line}", file=sys.stderr)
+        busy = ""
+        if res.in_use is not None:
+            busy = (f"; {res.folder} is in use by {describe_holder(res.in_use)}: importing now "
+                    f"would be refused (exit status {int(ExitCode.IO)})")
         print(f"{res.folder.name}: {len(res.written)} run files would be written to {res.folder}, "
-              f"{len(res.skipped)} skipped, {len(res.refused)} refused (dry run: nothing written)")
+              f"{len(res.skipped)} skipped, {len(res.refused)} refused (dry run: nothing written)"
+              + busy)
         return ExitCode.DATA if res.refused else ExitCode.OK
     print(f"{res.folder.name}: {len(res.written)} run files added -> {res.folder}"
           + (f" ({len(res.skipped)} already imported, skipped)" if res.skipped else ""))

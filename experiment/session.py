@@ -203,7 +203,8 @@ class Session(SessionRuns, SessionScreens, SessionPreflight):
 
         The subject folder's lock (:class:`experiment.runfile.lock.SubjectLock`) is held
         from before the manifest is read or created until the session ends: a second
-        session, resume or ``recover`` of the subject is refused (exit status 6).
+        session, resume, ``recover`` or ``analysis import`` of the subject is refused
+        (exit status 6).
         """
         fresh = not os.path.lexists(self.subject_dir)
         lock = self._lock()

@@ -27,7 +27,7 @@ class ExitCode(IntEnum):
     #: the input device was lost and not reconnected (the session can be resumed)
     DEVICE_LOST = 5
     #: an output could not be written (disk full, read-only folder, I/O error), or the
-    #: subject folder is in use by another session, resume or recover (its lock)
+    #: subject folder is in use by another session, resume, recover or import (its lock)
     IO = 6
     #: some items of a batch failed (the others were processed; each failure is reported)
     PARTIAL = 7
@@ -46,7 +46,7 @@ MEANINGS: dict[ExitCode, str] = {
     ExitCode.RESUMABLE: "stopped, resumable",
     ExitCode.DEVICE_LOST: "input device lost",
     ExitCode.IO: "output not writable (disk full, read-only, or the subject folder in use by "
-                 "another session, resume or recover)",
+                 "another session, resume, recover or import)",
     ExitCode.PARTIAL: "some items of a batch failed",
     ExitCode.TIMING: "timing target not met (bench: NOT READY)",
     ExitCode.INTERRUPTED: "interrupted",

@@ -102,3 +102,54 @@ def test_lock_file_that_is_a_link_or_fifo_is_refused(tmp_path):
     with pytest.raises(DataError, match="not a regular file"):
         SubjectLock(folder).acquire()
     assert time.monotonic() - t0 < 10
+
+
+def test_lock_holder_only_looks(tmp_path):
+    # the probe of `analysis import --dry-run`: it creates no folder or lock file and
+    # leaves a stale record as it is
+    folder = tmp_path / "S01"
+    assert lock_holder(folder) is None and not folder.exists()
+    folder.mkdir()
+    assert lock_holder(folder) is None and list(folder.iterdir()) == []
+    stale = json.dumps({"pid": 1, "host": "x", "command": "experiment session"})
+    (folder / LOCK_NAME).write_text(stale)
+    before = os.stat(folder / LOCK_NAME)
+    assert lock_holder(folder) is None
+    after = os.stat(folder / LOCK_NAME)
+    assert (folder / LOCK_NAME).read_text() == stale and after.st_mtime_ns == before.st_mtime_ns
+    p = _holder(folder)
+    try:
+        assert lock_holder(folder)["pid"] == p.pid
+    finally:
+        p.send_signal(signal.SIGKILL)
+        p.wait(30)
+        p.stdout.close()
+
+
+def test_a_holder_that_wrote_no_record_is_refused_after_a_short_wait(tmp_path):
+    # a lock held with an empty record (a holder between its flock and its record, or
+    # a probe) is retried for about 0.1 s, then refused without naming a pid
+    folder = tmp_path / "S01"
+    folder.mkdir()
+    (folder / LOCK_NAME).write_text("")
+    hold = ("import fcntl, sys\n"
+            "f = open(sys.argv[1], 'rb')\n"
+            "fcntl.flock(f, fcntl.LOCK_EX)\n"
+            "print('held', flush=True)\n"
+            "sys.stdin.read()\n")
+    p = subprocess.Popen([sys.executable, "-c", hold, str(folder / LOCK_NAME)],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "held"
+        t0 = time.monotonic()
+        with pytest.raises(SubjectBusyError, match="in use by another process") as err:
+            SubjectLock(folder).acquire()
+        waited = time.monotonic() - t0
+        assert err.value.holder == {}
+        assert 0.09 <= waited < 5, waited   # five 20 ms retries; the upper bound is slack
+    finally:
+        p.stdin.close()
+        p.wait(30)
+        p.stdout.close()
+    with SubjectLock(folder) as lock:
+        assert lock.stale is None

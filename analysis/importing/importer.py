@@ -8,12 +8,19 @@ subject's session manifest: runs already there stay, new runs get the next run i
 and a trial imported before — the same source-file checksum and trial, or the same
 ``run_id`` — is skipped with one line (``on_duplicate = "skip"``, the default) or refused
 (``"refuse"``, nothing written).
+
+The subject folder's lock (:class:`experiment.runfile.lock.SubjectLock`, the one a
+session, ``--resume`` and ``recover`` take) is held from before the folder's manifest is
+read until the last file is written, so an import never races a session or a recovery
+of the same subject: one running there refuses it (exit status 6, naming the holder).
+A dry run takes no lock; it reports a folder in use (:attr:`ImportResult.in_use`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -67,6 +74,9 @@ class ImportResult:
     written: list[PlannedRun] = field(default_factory=list)
     skipped: list[tuple[PlannedRun, str]] = field(default_factory=list)
     refused: list[tuple[str, str]] = field(default_factory=list)   # (label, one line), dry runs only
+    #: dry runs: the record of the process holding the folder's lock (a session, resume,
+    #: recover or import running there), ``None`` when the folder is free
+    in_use: dict[str, Any] | None = None
 
 
 def _sha256(path: Path) -> str:
@@ -244,9 +254,11 @@ def import_recordings(mapping: str | Path, out: str | Path, *, dry_run: bool = F
     DataError
         The first fault (one line naming the file, key and value); a duplicate under
         ``"refuse"``.  Nothing is written then.
+    experiment.runfile.lock.SubjectBusyError
+        The subject folder is in use by a session, resume, recover or import (one line
+        naming the holder; exit status 6).  Nothing is written then.
     """
-    from experiment.runfile import run_filename, write_run
-    from hoid.atomic import atomic_write_text
+    from experiment.runfile.lock import SubjectLock, lock_holder
 
     report = report or (lambda line: print(line, file=sys.stderr))
     m, planned, refused = plan_import(mapping, collect=dry_run, warn=warn)
@@ -254,8 +266,37 @@ def import_recordings(mapping: str | Path, out: str | Path, *, dry_run: bool = F
     if policy not in ("skip", "refuse"):
         raise DataError(f"--on-duplicate {policy!r}; allowed: skip, refuse")
     folder = Path(out) / m.subject
+    if dry_run:
+        res = _merge(m, planned, folder, policy, report, dry_run=True)
+        res.refused = refused
+        res.in_use = lock_holder(folder)
+        return res
+    fresh = [p for p in (folder, Path(out)) if not os.path.lexists(p)]
+    # held from before the manifest is read: what is numbered is what is on disk
+    lock = SubjectLock(folder, command="analysis import").acquire()
+    try:
+        if lock.stale_line():
+            report(lock.stale_line())
+        return _merge(m, planned, folder, policy, report, dry_run=False)
+    finally:
+        # folders the import created and left empty (it was refused) go again
+        lock.release(remove_folder=folder in fresh)
+        if Path(out) in fresh:
+            try:
+                os.rmdir(out)
+            except OSError:
+                pass  # not empty: something was written
+
+
+def _merge(m: ImportMapping, planned: list[PlannedRun], folder: Path, policy: str,
+           report: Callable[[str], None], *, dry_run: bool) -> ImportResult:
+    """Number the planned runs after what ``folder`` holds, skip or refuse duplicates,
+    and (unless ``dry_run``) write the run files and the manifest."""
+    from experiment.runfile import run_filename, write_run
+    from hoid.atomic import atomic_write_text
+
     man, sources, ids, top = _existing(folder)
-    res = ImportResult(folder, refused=refused)
+    res = ImportResult(folder)
     order = list(((man or {}).get("plan") or {}).get("order") or ((man or {}).get("conditions") or {}))
     per_cond: dict[str, int] = {}
     for c, v in ((man or {}).get("conditions") or {}).items():
@@ -293,7 +334,6 @@ def import_recordings(mapping: str | Path, out: str | Path, *, dry_run: bool = F
         report(f"skipped: {line}")
     if dry_run:
         return res
-    folder.mkdir(parents=True, exist_ok=True)
     manifest = dict(man or {"format": "manctl-session", "version": 1, "subject": m.subject,
                             "session": f"{m.subject}-imported"})
     manifest["plan"] = {**(manifest.get("plan") or {}), "order": order}

@@ -1,9 +1,11 @@
 """One writer per subject folder: an advisory lock held for a session's whole life.
 
-``experiment session`` (new or ``--resume``) and ``experiment recover`` take the lock of
-the subject folder before they read or write anything in it, and hold it until they
-end.  A second one is refused at once with one line that names the holder (pid, host,
-command, start time); the exit status is 6 (output not writable: the folder is in use).
+``experiment session`` (new or ``--resume``), ``experiment recover`` and ``analysis
+import`` take the lock of the subject folder before they read or write anything in it,
+and hold it until they end.  A second one is refused at once with one line that names
+the holder (pid, host, command, start time); the exit status is 6 (output not writable:
+the folder is in use).  :func:`lock_holder` only looks (``analysis import --dry-run``):
+it creates and writes nothing.
 
 The lock is ``flock(LOCK_EX | LOCK_NB)`` on ``<subject>/.session.lock``.  The operating
 system releases it when the holder's process ends, however it ends (SIGKILL and power
@@ -31,7 +33,7 @@ from typing import Any
 from hoid.atomic import check_not_link
 from hoid.errors import DataError, OutputError
 
-__all__ = ["LOCK_NAME", "SubjectLock", "SubjectBusyError", "lock_holder"]
+__all__ = ["LOCK_NAME", "SubjectLock", "SubjectBusyError", "lock_holder", "describe_holder"]
 
 #: the lock file inside a subject folder
 LOCK_NAME = ".session.lock"
@@ -40,15 +42,16 @@ _NOFOLLOW = getattr(os, "O_NOFOLLOW", 0)
 
 
 class SubjectBusyError(OutputError):
-    """The subject folder is in use by another session, resume or recovery (exit 6)."""
+    """The subject folder is in use by another session, resume, recovery or import (exit 6)."""
 
     def __init__(self, message: str, holder: dict[str, Any]):
         super().__init__(message)
         self.holder = holder
 
 
-def _describe(holder: dict[str, Any]) -> str:
-    if not holder:
+def describe_holder(holder: dict[str, Any]) -> str:
+    """``pid P on host H (COMMAND, since START)``: a lock holder's record in words."""
+    if not holder or holder.get("unreadable"):
         return "another process (its record is not readable)"
     return (f"pid {holder.get('pid')} on host {holder.get('host')} "
             f"({holder.get('command') or 'unknown command'}, since {holder.get('started_utc')})")
@@ -64,14 +67,41 @@ def _read_record(fd: int) -> dict[str, Any]:
 
 
 def lock_holder(folder: str | os.PathLike) -> dict[str, Any] | None:
-    """The record of the process holding ``folder``'s lock, ``None`` when it is free."""
+    """The record of the process holding ``folder``'s lock, ``None`` when it is free.
+
+    Only looks: no folder or lock file is created and no record written.  The probe
+    holds a shared lock for microseconds; a holder starting in that instant retries
+    (:meth:`SubjectLock.acquire`).
+
+    Raises
+    ------
+    DataError
+        The lock file is a link, a FIFO or a device.
+    """
+    path = Path(folder) / LOCK_NAME
+    check_not_link(path, "session lock")
     try:
-        with SubjectLock(folder, command="probe", create=False):
-            return None
-    except SubjectBusyError as exc:
-        return exc.holder
-    except FileNotFoundError:
+        fd = os.open(path, os.O_RDONLY | _NOFOLLOW | os.O_CLOEXEC | os.O_NONBLOCK)
+    except (FileNotFoundError, NotADirectoryError):
+        return None  # every holder has the file: no file, no holder
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            check_not_link(path, "session lock")
+        raise OutputError(f"{path}: cannot open the session lock ({exc.strerror or exc}); "
+                          "allowed: a readable subject folder") from None
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise DataError(f"{path}: the session lock is not a regular file; "
+                            "allowed: a regular file (remove what is there)")
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return _read_record(fd)
+        except OSError:
+            return None  # no file locks here: nobody can hold one either
         return None
+    finally:
+        os.close(fd)
 
 
 class SubjectLock:
@@ -82,8 +112,8 @@ class SubjectLock:
     folder : path-like
         The subject folder (created if missing, unless ``create=False``).
     command : str
-        What takes the lock (``"experiment session"``, ``"experiment recover"``), named
-        to whoever is refused.
+        What takes the lock (``"experiment session"``, ``"experiment recover"``,
+        ``"analysis import"``), named to whoever is refused.
     create : bool
         Create the folder when missing (the lock file is created in any case).
 
@@ -133,17 +163,24 @@ class SubjectLock:
         """Take the lock or raise :class:`SubjectBusyError` naming its holder."""
         if self._fd is not None:
             return self
-        for _ in range(10):
+        busy_tries = 0
+        for _ in range(20):
             fd = self._open()
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 holder = _read_record(fd)
                 os.close(fd)
+                if not holder and busy_tries < 5:
+                    # no record yet: a holder between its flock and its record, or a
+                    # probe (lock_holder) that lets go within microseconds
+                    busy_tries += 1
+                    time.sleep(0.02)
+                    continue
                 raise SubjectBusyError(
-                    f"{self.folder}: in use by {_describe(holder)}; one session, resume or "
-                    "recover per subject at a time; allowed: wait until it ends (or stop "
-                    "it), then run this again", holder) from None
+                    f"{self.folder}: in use by {describe_holder(holder)}; one session, resume, "
+                    "recover or import per subject at a time; allowed: wait until it ends (or "
+                    "stop it), then run this again", holder) from None
             except OSError as exc:
                 os.close(fd)
                 raise OutputError(f"{self.path}: the file system refuses the session lock "
@@ -183,7 +220,7 @@ class SubjectLock:
         """One line about a lock taken over from a dead holder, ``None`` if there was none."""
         if not self.stale:
             return None
-        return (f"{self.folder}: took over the session lock left by {_describe(self.stale)}, "
+        return (f"{self.folder}: took over the session lock left by {describe_holder(self.stale)}, "
                 "which ended without releasing it")
 
     def release(self, *, remove_folder: bool = False) -> None:
