@@ -141,9 +141,9 @@ def _kernel_matrix_py(Ad, B0, B1, C, D, W, d_int, frac, s0, v_pre):
     return Y
 
 
-def _kernel_py(Ad, b0u, b1u, C, du, G, Hy, u, d_int, frac, s0, v_pre):
+def _kernel_py(Ad, b0u, b1u, C, du, Wk, B0k, B1k, Dk, u, d_int, frac, s0, v_pre):
     """The loop on the internal grid (compiled with numba); same recursion as
-    :func:`_kernel_matrix_py` with the known inputs' terms taken out of the loop.
+    :func:`_kernel_matrix_py` with the known inputs' terms taken apart from u's.
 
     Parameters
     ----------
@@ -151,9 +151,10 @@ def _kernel_py(Ad, b0u, b1u, C, du, G, Hy, u, d_int, frac, s0, v_pre):
     b0u, b1u : (n,) first-order-hold input columns of u at steps k and k + 1.
     C : (2, n) output rows [v, x].
     du : (2,) feedthrough of u into [v, x].
-    G : (n_steps, n) state increment of the known inputs, ``B0 w_k + B1 w_{k+1}``
-        (last row unused).
-    Hy : (n_steps, 2) feedthrough of the known inputs into [v, x].
+    Wk : (n_steps, m) the known (nonzero) inputs per step; ``B0k, B1k`` (n, m) and
+        ``Dk`` (2, m) their first-order-hold columns and feedthrough.  Their terms
+        ``Σ_j (B0k[:, j] w_k,j + B1k[:, j] w_k+1,j)`` and ``Σ_j Dk[:, j] w_k,j`` are
+        formed per step, in the order of the columns (no (n_steps, n) arrays).
     u : (n_steps,) filled here with the delayed operator output u_k = v(t_k − τ_v).
     d_int, frac : the delay τ_v in internal steps, whole and fractional part.
     s0 : (n,) initial state; ``v_pre[j]`` is v ``j + 1`` steps before the start.
@@ -165,7 +166,8 @@ def _kernel_py(Ad, b0u, b1u, C, du, G, Hy, u, d_int, frac, s0, v_pre):
     Explicit loops over the few states: no temporary arrays per step, about ten
     times faster than the matrix form.
     """
-    n_steps = G.shape[0]
+    n_steps = Wk.shape[0]
+    m = Wk.shape[1]
     n = s0.shape[0]
     n_y = C.shape[0]
     s = s0.copy()
@@ -177,7 +179,10 @@ def _kernel_py(Ad, b0u, b1u, C, du, G, Hy, u, d_int, frac, s0, v_pre):
     for k in range(n_steps):
         uk = u[k]
         for j in range(n_y):
-            acc = Hy[k, j] + du[j] * uk
+            hy = 0.0
+            for c in range(m):
+                hy += Wk[k, c] * Dk[j, c]
+            acc = hy + du[j] * uk
             for i in range(n):
                 acc += C[j, i] * s[i]
             Y[k, j] = acc
@@ -186,7 +191,10 @@ def _kernel_py(Ad, b0u, b1u, C, du, G, Hy, u, d_int, frac, s0, v_pre):
             un = _delayed(v, v_pre, k + 1 - d_int, frac)
             u[k + 1] = un
             for r in range(n):
-                acc = G[k, r] + b0u[r] * uk + b1u[r] * un
+                g = 0.0
+                for c in range(m):
+                    g += Wk[k, c] * B0k[r, c] + Wk[k + 1, c] * B1k[r, c]
+                acc = g + b0u[r] * uk + b1u[r] * un
                 for i in range(n):
                     acc += Ad[r, i] * s[i]
                 s_new[r] = acc
@@ -214,6 +222,25 @@ def _delay_split(tau_v: float, h: float) -> tuple[int, float]:
     return d_int, frac
 
 
+_DISCRETE_CACHE: dict[tuple, tuple] = {}
+_DISCRETE_CACHE_SIZE = 64
+
+
+def _discrete_loop(plant, p: Mapping[str, float], h: float):
+    """``(A, B, C, D)`` of :func:`_loop_system` and its first-order-hold discretisation at
+    step ``h``: the same for every run of one loop (a study's realisations differ only in
+    their remnant), so kept per (plant, parameters, h)."""
+    key = (plant, tuple(sorted((k, float(v)) for k, v in p.items())), float(h))
+    hit = _DISCRETE_CACHE.get(key)
+    if hit is None:
+        A, B, C, D = _loop_system(plant, p)
+        hit = (A, B, C, D, foh(A, B, C, D, h))
+        if len(_DISCRETE_CACHE) >= _DISCRETE_CACHE_SIZE:
+            _DISCRETE_CACHE.pop(next(iter(_DISCRETE_CACHE)))
+        _DISCRETE_CACHE[key] = hit
+    return hit
+
+
 def _run_loop(plant, p, h, r_f, r_n, f_d, n, steady=None):
     """Run the loop; ``steady`` = (omega, W_k (n_omega, 5) complex, t_start) starts it in
     the periodic steady state of inputs ``Re Σ W_k e^{jω(t − t_start)}``.
@@ -221,8 +248,7 @@ def _run_loop(plant, p, h, r_f, r_n, f_d, n, steady=None):
     ``r_f, r_n, f_d, n`` are the known inputs per internal step (None for an input that
     is zero throughout); returns u and x per internal step.
     """
-    A, B, C, D = _loop_system(plant, p)
-    dss = foh(A, B, C, D, h)
+    A, B, C, D, dss = _discrete_loop(plant, p, h)
     d_int, frac = _delay_split(p["tau_v"], h)
     inputs = {_R_F: r_f, _R_N: r_n, _F_D: f_d, _N: n}
     n_steps = len(next(x for x in inputs.values() if x is not None))
@@ -239,18 +265,14 @@ def _run_loop(plant, p, h, r_f, r_n, f_d, n, steady=None):
         v_pre = np.real(np.exp(1j * np.outer(tj, omega)) @ (Wk[:, _U] * ph))
     c = np.ascontiguousarray
     B0, B1, Dd = np.asarray(dss.B), np.asarray(dss.B1), np.asarray(dss.D)
-    # the known inputs' terms of the recursion, computed before it (u is the loop's own)
-    G = np.zeros((n_steps, A.shape[0]))
-    Hy = np.zeros((n_steps, C.shape[0]))
-    for col, w in inputs.items():
-        if w is None or not np.any(w):
-            continue
-        w = np.asarray(w, float)
-        G[:-1] += np.outer(w[:-1], B0[:, col]) + np.outer(w[1:], B1[:, col])
-        Hy += np.outer(w, Dd[:, col])
+    # the known (nonzero) inputs and their columns; u is the loop's own
+    cols = [col for col, w in inputs.items() if w is not None and np.any(w)]
+    Wk = np.empty((n_steps, len(cols)))
+    for j, col in enumerate(cols):
+        Wk[:, j] = inputs[col]
     u = np.zeros(n_steps)
-    Y = _kernel(c(dss.A), c(B0[:, _U]), c(B1[:, _U]), c(dss.C), c(Dd[:, _U]), G, Hy, u,
-                d_int, frac, s0, c(v_pre))
+    Y = _kernel(c(dss.A), c(B0[:, _U]), c(B1[:, _U]), c(dss.C), c(Dd[:, _U]), Wk, c(B0[:, cols]),
+                c(B1[:, cols]), c(Dd[:, cols]), u, d_int, frac, s0, c(v_pre))
     return u, Y[:, 1].copy()
 
 
