@@ -5,7 +5,8 @@ and the verdict (the analysis side of :mod:`hoid.identify.resampling` and
 For every fit with an estimate, the method is refitted once per left-out measurement
 run (the fold fits); the folds give the jackknife intervals *and* the validation VAF,
 so they are computed once.  The verdict then judges the fit with the thresholds of
-:class:`FitCheck` (default :data:`hoid.identify.verdict.DEFAULT_THRESHOLDS`).
+:class:`FitCheck` (default :data:`hoid.identify.verdict.DEFAULT_THRESHOLDS`); the
+sequence is :func:`hoid.identify.verdict.assess`, the one the simulation studies use.
 Per condition, :func:`best_on_held_out` names the method whose good fit the held-out
 runs support best (highest validation VAF).
 """
@@ -13,15 +14,13 @@ runs support best (highest validation VAF).
 from __future__ import annotations
 
 import argparse
-import time
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from hoid.identify.calibrated import calibrated, default_estimator
-from hoid.identify.resampling import ESTIMATORS, FOLD_STARTS, leave_one_out_fits, min_runs, with_uncertainty
-from hoid.identify.verdict import DEFAULT_THRESHOLDS, Thresholds, Verdict, judge
+from hoid.identify.resampling import ESTIMATORS, FOLD_STARTS
+from hoid.identify.verdict import DEFAULT_THRESHOLDS, Thresholds, Verdict, assess, judge
 
 __all__ = ["FitCheck", "check_fit", "best_on_held_out", "add_options", "from_args"]
 
@@ -71,23 +70,14 @@ def check_fit(fit, fd_fit, fd_full, options: Mapping[str, Any], check: FitCheck 
     if fit.result is None:
         fit.verdict = judge(None, vaf=float("nan"), error=fit.message)
         return fit
-    folds = None
-    t0 = time.perf_counter()
-    if check.folds and fd_fit.per_run is not None and fd_fit.n_runs >= min_runs():
-        try:
-            folds = leave_one_out_fits(fit.method, fd_fit, fit.result, options, vaf_data=fd_full,
-                                       fold_starts=check.fold_starts)
-        except Exception as exc:  # noqa: BLE001 - the fit stays, without folds
-            fit.message = (fit.message + "; " if fit.message else "") + f"fold fits failed: {exc}"
-    est = default_estimator(fit.method) if check.estimator == "auto" else check.estimator
-    fit.result = with_uncertainty(fit.result, folds, estimator=est)
-    fit.folds = folds
-    fit.fold_time = time.perf_counter() - t0
-    if folds is not None:
-        fit.validation_vaf, fit.reference_vaf = folds.validation, folds.reference
-    fit.verdict = judge(fit.result, vaf=fit.vaf_forcing, validation_vaf=fit.validation_vaf,
-                        reference_vaf=fit.reference_vaf, thresholds=check.thresholds,
-                        interval_calibrated=calibrated(fit.method, est))
+    a = assess(fit.method, fd_fit, fit.result, options, vaf=fit.vaf_forcing, vaf_data=fd_full,
+               estimator=check.estimator, folds=check.folds, fold_starts=check.fold_starts,
+               thresholds=check.thresholds)
+    if a.message:
+        fit.message = (fit.message + "; " if fit.message else "") + a.message
+    fit.result, fit.folds, fit.fold_time, fit.verdict = a.result, a.folds, a.fold_time, a.verdict
+    if a.folds is not None:
+        fit.validation_vaf, fit.reference_vaf = a.validation_vaf, a.reference_vaf
     return fit
 
 

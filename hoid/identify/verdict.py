@@ -42,6 +42,11 @@ Reasons (a fit with any of them is not ``good``)
 * ``uncalibrated_interval`` — the method's reported intervals covered the truth in fewer
   than 90 % of the simulated fits where they claim 95 % (:mod:`hoid.identify.calibrated`,
   docs/identification.md): its parameters are less sure than any interval it can show.
+
+:func:`assess` is the one sequence that gives a fit its interval and verdict (fold fits,
+the reported estimator, :func:`judge`); the subject analysis
+(:mod:`analysis.fitcheck`) and the simulation studies (:mod:`hoid.studies.work`) both
+call it.
 """
 
 from __future__ import annotations
@@ -50,7 +55,8 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Mapping
 
-__all__ = ["Thresholds", "Verdict", "DEFAULT_THRESHOLDS", "VERDICTS", "judge", "not_applicable"]
+__all__ = ["Thresholds", "Verdict", "DEFAULT_THRESHOLDS", "VERDICTS", "judge", "not_applicable",
+           "Assessment", "assess", "verdict_columns"]
 
 #: The verdicts, best first.
 VERDICTS: tuple[str, ...] = ("good", "doubtful", "failed")
@@ -190,3 +196,93 @@ def judge(result, *, vaf: float, validation_vaf: float = float("nan"),
 def verdict_columns(v: Verdict) -> Mapping[str, str]:
     """The table columns of a verdict: ``verdict`` and ``reasons`` (comma-separated)."""
     return {"verdict": v.verdict, "reasons": v.reason_text}
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """What :func:`assess` found about one fit.
+
+    Attributes
+    ----------
+    result : IdentificationResult or None
+        The fit with the reported interval (``stderr``, ``uncertainty_method``,
+        ``extra["interval"]``, ``extra["interval_quantile"]``); None when the method raised.
+    verdict : Verdict
+    folds : Folds or None
+        The leave-one-run-out refits (None when they were not run or failed).
+    estimator : str
+        The estimator asked for (``uncertainty_method`` of ``result`` is empty when it
+        had no value).
+    validation_vaf, reference_vaf : float
+        Mean held-out VAF of the folds and of the all-runs fit on the same runs, % (NaN
+        without folds).
+    fold_time : float
+        Seconds spent in the fold fits.
+    message : str
+        Why the fold fits failed ("" when they ran or were not asked for).
+    """
+
+    result: Any
+    verdict: Verdict
+    folds: Any = None
+    estimator: str = ""
+    validation_vaf: float = float("nan")
+    reference_vaf: float = float("nan")
+    fold_time: float = 0.0
+    message: str = ""
+
+
+def assess(method: str, data, result, options: Mapping[str, Any] | None = None, *, vaf: float,
+           vaf_data=None, estimator: str = "auto", folds: bool = True, fold_starts: int | None = None,
+           thresholds: Thresholds = DEFAULT_THRESHOLDS, error: str = "") -> Assessment:
+    """The interval and verdict of one fit of ``method`` on ``data``.
+
+    With ``folds`` (and per-run data of at least
+    :func:`hoid.identify.resampling.min_runs` runs) the method is refitted once per
+    left-out run (:func:`hoid.identify.resampling.leave_one_out_fits`, which gives the
+    jackknife and the validation VAF); the reported standard errors are those of
+    ``estimator`` (``"auto"``: :func:`hoid.identify.calibrated.default_estimator`), and
+    :func:`judge` gives the verdict, with whether that estimator reached its coverage
+    (:func:`hoid.identify.calibrated.calibrated`).
+
+    Parameters
+    ----------
+    method : str
+        Registered method name.
+    data : FrequencyData
+        The data the fit used.
+    result : IdentificationResult or None
+        The fit (None when the method raised; ``error`` says why).
+    options : mapping
+        The fit's options (the fold fits reuse them; NM folds start at the estimate).
+    vaf : float
+        The fit's VAF at the forcing frequencies, %.
+    vaf_data : FrequencyData, optional
+        Data whose single runs the folds are scored on (default ``data``).
+    fold_starts : int, optional
+        Starts of an NM fold fit (default :data:`hoid.identify.resampling.FOLD_STARTS`).
+    """
+    import time
+
+    from hoid.identify.calibrated import calibrated, default_estimator
+    from hoid.identify.resampling import FOLD_STARTS, leave_one_out_fits, min_runs, with_uncertainty
+
+    if result is None:
+        return Assessment(None, judge(None, vaf=float("nan"), error=error))
+    fo = None
+    message = ""
+    t0 = time.perf_counter()
+    per_run = getattr(data, "per_run", None)
+    if folds and per_run is not None and data.n_runs >= min_runs():
+        try:
+            fo = leave_one_out_fits(method, data, result, options or {}, vaf_data=vaf_data,
+                                    fold_starts=FOLD_STARTS if fold_starts is None else int(fold_starts))
+        except Exception as exc:  # noqa: BLE001 - the fit stays, without folds
+            message = f"fold fits failed: {exc}"
+    fold_time = time.perf_counter() - t0
+    est = default_estimator(method) if estimator == "auto" else estimator
+    res = with_uncertainty(result, fo, estimator=est)
+    val, ref = (fo.validation, fo.reference) if fo is not None else (float("nan"), float("nan"))
+    v = judge(res, vaf=vaf, validation_vaf=val, reference_vaf=ref, thresholds=thresholds,
+              interval_calibrated=calibrated(method, est))
+    return Assessment(res, v, fo, est, val, ref, fold_time, message)
