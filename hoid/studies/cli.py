@@ -21,7 +21,7 @@ from pathlib import Path
 
 from hoid.errors import HoidError, ParameterError, cli_main
 from hoid.exitcodes import epilog, ExitCode
-from hoid.studies.spec import DEFAULT_PROTOCOL, INTERPOLATIONS
+from hoid.studies.spec import DEFAULT_PROTOCOL, FOLD_FITS, INTERPOLATIONS
 
 __all__ = ["main", "build_parser"]
 
@@ -44,7 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
                                  epilog=epilog("python -m hoid study paper2 --out studies/paper2",
                                                "python -m hoid study paper1 --realisations 10 --workers 2",
                                                "python -m hoid study paper2 --disturbance-scaling plant_input --quick",
-                                               "python -m hoid study paper2 --interpolation polar --quick"))
+                                               "python -m hoid study paper2 --interpolation polar --quick",
+                                               "python -m hoid study umethods --reuse runs/paper2 --out runs/umethods "
+                                               "--page docs/reproduction.md"))
     ap.add_argument("study", choices=("paper2", "paper1", "umethods", "forcing"),
                     help="forcing: the key paper2 cells for every forcing set x disturbance scaling")
     ap.add_argument("--quick", action="store_true", help="small version for tests and CI")
@@ -92,10 +94,26 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--remnant", choices=("noise_ratio", "fixed_gain", "shared_gain"), default="noise_ratio",
                     help="remnant level: K_r tuned per run to the noise ratio (default), one expected K_r "
                          "per cell and data kind, or one K_r for target-only and target+disturbance data")
+    ap.add_argument("--fold-fits", choices=FOLD_FITS, default="local",
+                    help="fits that get leave-one-run-out refits for their verdict, jackknife interval and "
+                         "validation VAF: local = the Nelder-Mead methods (5 starts per fold from the "
+                         "estimate), all = SSID too (each fold repeats the pool search: 5x its time), "
+                         "none: no fold fits (default: %(default)s)")
+    ap.add_argument("--fold-starts", type=int, default=None,
+                    help="Nelder-Mead starts of each fold fit (default 5, as the subject analysis)")
     ap.add_argument("--n-targets", type=int, help="runs (target realisations) per realisation (default 5, quick 2)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     ap.add_argument("--no-warmup", action="store_true", help="do not pre-compile methods on the workers")
+    ap.add_argument("--reuse", metavar="DIR", action="append", default=[],
+                    help="another study folder: its finished tasks with the same inputs (cell, method, "
+                         "options, seeds, data set-up) are copied instead of computed; repeatable")
     ap.add_argument("--report-only", action="store_true", help="only rebuild tables and figures from OUT")
+    ap.add_argument("--page", metavar="FILE",
+                    help="also replace this study's generated block of FILE (docs/reproduction.md: the text "
+                         "between <!-- BEGIN generated: NAME --> and <!-- END generated: NAME -->)")
+    ap.add_argument("--page-block", metavar="NAME",
+                    help="name of that block (default: the study's name; e.g. paper2-plant_input for the "
+                         "sensitivity run)")
     return ap
 
 
@@ -121,7 +139,8 @@ def _main(argv: list[str] | None) -> int:
                        n_targets=args.n_targets, polish=args.polish, protocol=args.protocol,
                        forcing=args.forcing, disturbance_scaling=args.disturbance_scaling,
                        remnant=args.remnant, interpolation=args.interpolation,
-                       normalise=not args.raw_interpolation, di_limits=args.di_limits)
+                       normalise=not args.raw_interpolation, di_limits=args.di_limits,
+                       fold_fits=args.fold_fits, fold_starts=args.fold_starts)
     have = set(available_methods())
     missing = sorted({v.method for v in spec.variants} - have)
     if missing and not args.report_only:
@@ -135,14 +154,22 @@ def _main(argv: list[str] | None) -> int:
     else:
         rep = run_study(spec, out, workers=args.workers, scheduler=args.scheduler, processes=not args.no_processes,
                         progress=not args.quiet, warmup=not args.no_warmup,
-                        dashboard=args.dashboard, security=args.security)
+                        dashboard=args.dashboard, security=args.security, reuse=args.reuse)
         results = rep.results
-        print(f"study {spec.name}: {rep.n_tasks} tasks, {rep.n_skipped} already done, {rep.n_run} run "
-              f"({rep.n_simulations} simulated realisations), {rep.n_errors} errors, {rep.wall_time:.1f} s")
+        print(f"study {spec.name}: {rep.n_tasks} tasks, {rep.n_skipped} already done, {rep.n_reused} reused, "
+              f"{rep.n_run} run ({rep.n_simulations} simulated realisations), {rep.n_errors} errors, "
+              f"{rep.wall_time:.1f} s")
     tabs = write_tables(results, out)
     figs = make_figures(spec.name, results, out)
     cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
     write_findings(spec.name, tabs, out, command=cmd, results=results)
+    from hoid.studies.page import page_block, reproduction_markdown, update_page
+
+    (out / "reproduction.md").write_text(reproduction_markdown(spec.name, results, cmd, tabs), encoding="utf-8")
+    if args.page:
+        block = args.page_block or spec.name
+        update_page(args.page, block, page_block(spec.name, results, cmd, tabs))
+        print(f"page: block {block!r} of {args.page} replaced")
     print(f"results: {out / 'results.parquet'}; tables: {out / 'summary.md'}; findings: {out / 'findings.md'}; "
           f"page tables: {out / 'reproduction.md'}; figures: {len(figs)} in {out / 'figures'}")
     ms = tabs["methods"]
@@ -159,13 +186,14 @@ def _main(argv: list[str] | None) -> int:
 def _forcing_main(args, argv) -> int:
     """``study forcing``: one paper2 study per forcing set × scaling, then the table."""
     from hoid.studies.forcing import forcing_specs, side_by_side, write_side_by_side
-    from hoid.studies.runner import load_results, run_study
+    from hoid.studies.runner import load_results, make_client, run_study
 
     kw = dict(quick=args.quick, seed=args.seed, realisations=args.realisations, plants=args.plants,
               methods=args.methods, ssid_density=args.ssid_density,
               nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
               n_targets=args.n_targets, remnant=args.remnant, protocol=args.protocol,
-              interpolation=args.interpolation, normalise=not args.raw_interpolation)
+              interpolation=args.interpolation, normalise=not args.raw_interpolation,
+              fold_fits=args.fold_fits, fold_starts=args.fold_starts)
     if args.noise_ratios is not None:
         kw["noise_ratios"] = args.noise_ratios
     specs = forcing_specs(forcing_sets=[args.forcing] if args.forcing else None or
@@ -174,18 +202,37 @@ def _forcing_main(args, argv) -> int:
                           ("plant_input", "output_equivalent"), **kw)
     out = Path(args.out or f"study-forcing{'-quick' if args.quick else ''}")
     results = {}
-    for (f, sc), spec in specs.items():
-        sub = out / f"{f}__{sc}"
-        if not args.report_only:
-            rep = run_study(spec, sub, workers=args.workers, scheduler=args.scheduler,
-                            processes=not args.no_processes, progress=not args.quiet,
-                            warmup=not args.no_warmup, security=args.security)
-            print(f"forcing {f}, {sc}: {rep.n_tasks} tasks, {rep.n_run} run, {rep.n_errors} errors, "
-                  f"{rep.wall_time:.1f} s")
-        results[(f, sc)] = load_results(sub)
+    client = None
+    reuse = list(args.reuse)
+    try:
+        for (f, sc), spec in specs.items():
+            sub = out / f"{f}__{sc}"
+            if not args.report_only:
+                if client is None:  # one cluster for every combination
+                    client = make_client(scheduler=args.scheduler, workers=args.workers,
+                                         processes=not args.no_processes, security=args.security)
+                # the target-only tasks of one forcing set are the same for both scalings
+                rep = run_study(spec, sub, client=client, progress=not args.quiet,
+                                warmup=not args.no_warmup, reuse=reuse)
+                reuse.append(str(sub))
+                print(f"forcing {f}, {sc}: {rep.n_tasks} tasks, {rep.n_reused} reused, {rep.n_run} run, "
+                      f"{rep.n_errors} errors, {rep.wall_time:.1f} s")
+            results[(f, sc)] = load_results(sub)
+    finally:
+        if client is not None:
+            from hoid.parallel import close
+
+            close(client, getattr(client, "cluster", None))
     table = side_by_side(results)
     cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
     path = write_side_by_side(table, out, command=cmd)
+    if args.page:
+        from hoid.studies.forcing import forcing_block
+        from hoid.studies.page import update_page
+
+        block = args.page_block or "forcing"
+        update_page(args.page, block, forcing_block(results, cmd))
+        print(f"page: block {block!r} of {args.page} replaced")
     print(table.to_string(float_format=lambda v: f"{v:.1f}"))
     print(f"table: {path}")
     return 0

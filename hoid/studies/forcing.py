@@ -19,7 +19,7 @@ import pandas as pd
 
 from hoid.studies.spec import StudySpec, build_study
 
-__all__ = ["FORCING_SETS", "SCALINGS", "KEY_METHODS", "forcing_specs", "side_by_side"]
+__all__ = ["FORCING_SETS", "SCALINGS", "KEY_METHODS", "forcing_specs", "side_by_side", "forcing_block"]
 
 FORCING_SETS: tuple[str, ...] = ("bentinck2020", "vanderel2016")
 SCALINGS: tuple[str, ...] = ("plant_input", "output_equivalent")
@@ -63,3 +63,31 @@ def write_side_by_side(table: pd.DataFrame, out: str | Path, command: str = "") 
     path = out / "forcing_summary.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
+
+
+def forcing_block(results: dict[tuple[str, str], pd.DataFrame], command: str = "") -> str:
+    """The generated block ``forcing`` of docs/reproduction.md: MAE (%) median (mean)
+    over the realisations per plant, noise ratio and method, one column per forcing set
+    × disturbance scaling."""
+    med, mean = side_by_side(results, "median"), side_by_side(results, "mean")
+    n = [int(df.loc[df["noise_ratio"] > 0, "realisation"].max()) for df in results.values()
+         if len(df) and (df["noise_ratio"] > 0).any()]
+    lines = [f"Command: `{command}`" if command else "", "",
+             f"Realisations per noisy cell: {max(n) if n else 0}. MAE (%, Paper II Eq. 12), median over the "
+             "realisations, mean in brackets:", ""]
+    if med.empty:
+        return "\n".join(lines + ["(no finished fits)"]).lstrip("\n")
+    cols = [c.replace(" / ", ", ").replace("_", " ") for c in med.columns]
+    lines += ["| plant | NR | method | " + " | ".join(cols) + " |", "|---|---|---|" + "---|" * len(cols)]
+    order = {m: i for i, m in enumerate(KEY_METHODS)}
+    keys = sorted(med.index, key=lambda k: (k[0] != "DI", k[1], order.get(k[2], 99), k[2]))
+    for plant, nr, m in keys:
+        cells = []
+        for c in med.columns:
+            a, b = med.loc[(plant, nr, m), c], mean.loc[(plant, nr, m), c]
+            if not pd.notna(a):
+                cells.append("–")
+            else:
+                cells.append(f"{a:.3g}" if nr == 0 else f"{a:.3g} ({b:.3g})")
+        lines.append(f"| {plant} | {nr:g} | {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines).lstrip("\n")

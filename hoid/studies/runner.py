@@ -16,6 +16,16 @@ tasks; tasks that ended in an error are retried on resume.  A resume with a diff
 specification (fingerprint) is refused.
 
 With ``--scheduler`` the workers may run elsewhere; only the client writes files.
+
+Reuse across studies (``--reuse DIR``).  Every row carries ``input_id``
+(:func:`input_id`), a hash of all that determines it: the cell, the method and its
+options, realisation and seeds, the simulation set-up of its data kind, the verdict's
+settings.  A task whose ``input_id`` matches a finished row of another study folder is
+not computed again: that row is copied with this study's key and set-up columns
+(``reused_from`` names the folder).  ``paper2`` and ``umethods`` share their U1_t and
+U2_td tasks, and the target-only tasks (SSID, CLDF_t, U1_t) do not depend on the
+disturbance scaling, so the ``plant_input`` sensitivity run and ``study forcing``
+reuse them.  As with a resume, the copied rows are those of the code that made them.
 """
 
 from __future__ import annotations
@@ -27,7 +37,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import pandas as pd
 
@@ -36,7 +46,7 @@ from hoid.errors import HoidError
 from hoid.studies.spec import StudySpec, Task
 from hoid.studies.work import run_task, simulate_realisation, warm_up
 
-__all__ = ["CheckpointStore", "RunReport", "run_study", "load_results", "make_client"]
+__all__ = ["CheckpointStore", "RunReport", "run_study", "load_results", "make_client", "input_id"]
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -93,13 +103,51 @@ class CheckpointStore:
         return [json.loads(p.read_text(encoding="utf-8")) for p in sorted(self.tasks_dir.glob("*.json"))]
 
 
+def input_id(spec: StudySpec, task: Task) -> str:
+    """Hash of everything that determines ``task``'s row (module docstring): equal ids
+    give equal rows up to the study's name and set-up columns."""
+    import hashlib
+
+    kind = task.variant.data_kind
+    d = {"cell": task.cell.to_dict(), "method": task.variant.method, "options": dict(task.variant.options),
+         "realisation": task.realisation, "seed": task.seed, "data_seed": task.data_seed, "kind": kind,
+         "study_seed": spec.seed, "forcing": spec.forcing, "n_targets": spec.n_targets, "fs": spec.fs,
+         "run_in": spec.run_in, "remnant": spec.remnant, "verdict": spec.to_dict()["verdict"]}
+    if kind == "td":  # target-only data never see the disturbance (hoid.studies.work)
+        d.update(disturbance_scaling=spec.disturbance_scaling, interpolation=spec.interpolation,
+                 normalise=spec.normalise)
+    blob = json.dumps(d, sort_keys=True, default=float).encode()
+    return hashlib.sha256(blob).hexdigest()[:24]
+
+
+def _reuse_index(folders: Sequence[str | Path], out: Path) -> dict[str, tuple[str, dict[str, Any]]]:
+    """``input_id`` -> (folder, row) of the finished rows in ``folders`` (not ``out``)."""
+    index: dict[str, tuple[str, dict[str, Any]]] = {}
+    for folder in folders:
+        folder = Path(folder)
+        if not (folder / "tasks").is_dir():
+            from hoid.errors import ParameterError
+
+            raise ParameterError(f"--reuse {folder}: no study folder there (no tasks/ folder)")
+        if folder.resolve() == out.resolve():
+            continue
+        for row in CheckpointStore(folder).rows():
+            if row.get("status") == "ok" and row.get("input_id"):
+                index.setdefault(row["input_id"], (str(folder), row))
+    return index
+
+
 def _error_row(task: Task, exc: BaseException, spec: StudySpec) -> dict[str, Any]:
     """Row of a task whose simulation (a dependency) failed; retried on resume."""
     from hoid.studies.work import _base_row
 
+    from hoid.studies.spec import DF_SPREAD
+
     row = _base_row(task, spec)
     row.update(status="error", message=f"{type(exc).__name__}: {exc}"[:500], wall_time=float("nan"),
                task_time=float("nan"))
+    if task.variant.method != DF_SPREAD:
+        row.update(verdict="failed", reasons="error")
     return row
 
 
@@ -114,6 +162,7 @@ class RunReport:
     n_simulations: int
     wall_time: float        # s
     results: pd.DataFrame
+    n_reused: int = 0       # copied from the --reuse folders
 
 
 def make_client(*, scheduler: str | None = None, workers: int = 2, processes: bool = True,
@@ -142,7 +191,8 @@ def load_results(out: str | Path) -> pd.DataFrame:
 def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2, scheduler: str | None = None,
               processes: bool = True, progress: bool = True, max_tasks: int | None = None,
               on_result: Callable[[dict], None] | None = None, warmup: bool = True,
-              dashboard: bool = False, security: str | Path | None = None) -> RunReport:
+              dashboard: bool = False, security: str | Path | None = None,
+              reuse: Sequence[str | Path] = ()) -> RunReport:
     """Run (or resume) ``spec`` with output in ``out``.
 
     Parameters
@@ -160,6 +210,9 @@ def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2
         Serve the Dask dashboard of the cluster this call starts (loopback only).
     security : path, optional
         Security file for a ``tls://`` scheduler.
+    reuse : folders, optional
+        Study folders whose finished rows with the same ``input_id`` are copied instead of
+        computed (module docstring).
     """
     from tqdm import tqdm
 
@@ -172,6 +225,24 @@ def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2
         raise HoidError("study has duplicate task keys; check the cells and method labels")
     done = store.done()
     todo: list[Task] = [t for t in tasks if t.key not in done]
+    ids = {t.key: input_id(spec, t) for t in todo}
+    n_reused = 0
+    if reuse and todo:
+        from hoid.studies.work import _base_row
+
+        index = _reuse_index(reuse, Path(out))
+        left = []
+        for t in todo:
+            hit = index.get(ids[t.key])
+            if hit is None:
+                left.append(t)
+                continue
+            row = dict(hit[1], **_base_row(t, spec), input_id=ids[t.key], reused_from=hit[0])
+            store.write(row)
+            n_reused += 1
+            if on_result is not None:
+                on_result(row)
+        todo = left
     if max_tasks is not None:
         todo = todo[: int(max_tasks)]
     own = client is None and todo
@@ -204,6 +275,7 @@ def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2
                         row = fut.result()
                     except Exception as exc:  # noqa: BLE001 - e.g. the simulation failed
                         row = _error_row(task_of[fut.key], exc, spec)
+                    row["input_id"] = ids[task_of[fut.key].key]
                     store.write(row)
                     n_err += row.get("status") != "ok"
                     if on_result is not None:
@@ -222,4 +294,4 @@ def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2
         results.to_parquet(Path(out) / "results.parquet", index=False)
     return RunReport(n_tasks=len(tasks), n_skipped=len(tasks) - len([t for t in tasks if t.key not in done]),
                      n_run=len(todo), n_errors=n_err, n_simulations=len(sims),
-                     wall_time=time.perf_counter() - t0, results=results)
+                     wall_time=time.perf_counter() - t0, results=results, n_reused=n_reused)

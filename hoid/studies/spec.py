@@ -60,6 +60,7 @@ __all__ = [
     "INTERPOLATIONS",
     "PAPER1_NARROW_AFTER",
     "paper1_di_window",
+    "FOLD_FITS",
 ]
 
 NOISE_RATIOS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75)
@@ -84,6 +85,11 @@ INTERPOLATIONS: tuple[str, ...] = ("linear", "polar")
 #: after d_CP = 5" (to cut the computation time; the lower-density optima did not lie in
 #: the parts left out).  The new limits appear only in the (missing) Figs. 7-8.
 PAPER1_NARROW_AFTER = 5
+#: Fits that get leave-one-run-out refits for the verdict (:func:`hoid.identify.verdict.assess`):
+#: ``local`` those whose fold fits are a local search from the estimate (Nelder–Mead:
+#: 5 starts per fold, ~1/4 of the fit's time), ``all`` also SSID (each fold repeats the
+#: pool search: 5x the fit's time), ``none`` no folds (no jackknife, no validation VAF).
+FOLD_FITS: tuple[str, ...] = ("local", "all", "none")
 
 
 def paper1_di_window() -> dict[str, tuple[float, float]]:
@@ -213,6 +219,9 @@ class StudySpec:
     #: (True, the default) or interpolated raw as Prelim. Eqs. 2.1-2.4 print them
     interpolation: str = "linear"
     normalise: bool = True
+    #: which fits get their leave-one-run-out refits (:data:`FOLD_FITS`) and their starts
+    fold_fits: str = "local"
+    fold_starts: int = 5
 
     def n_realisations(self, cell: Cell) -> int:
         return 1 if cell.noise_ratio == 0 else int(self.realisations)
@@ -236,15 +245,21 @@ class StudySpec:
              "variants": [v.to_dict() for v in self.variants], "realisations": self.realisations,
              "seed": self.seed, "forcing": self.forcing, "n_targets": self.n_targets, "fs": self.fs,
              "run_in": self.run_in, "df_spread": self.df_spread, "quick": self.quick}
-        # set-up keys enter when a protocol defines the study or they differ from the
-        # original defaults, so the fingerprints of studies made before they existed
-        # stay valid for resume
-        for k, default in (("disturbance_scaling", "plant_input"), ("remnant", "noise_ratio"),
-                           ("protocol", ""), ("protocol_hash", ""), ("interpolation", "linear"),
-                           ("normalise", True)):
-            if self.protocol or getattr(self, k) != default:
-                d[k] = getattr(self, k)
+        # every setting that moves a row; rows carry a verdict, so its fold settings and
+        # thresholds belong here too (folders made before verdicts were recorded are
+        # reported with --report-only, not resumed)
+        from hoid.identify.verdict import DEFAULT_THRESHOLDS
+
+        d.update({k: getattr(self, k) for k in ("disturbance_scaling", "remnant", "protocol",
+                                                "protocol_hash", "interpolation", "normalise")})
+        d["verdict"] = {"fold_fits": self.fold_fits, "fold_starts": int(self.fold_starts),
+                        **DEFAULT_THRESHOLDS.to_dict()}
         return d
+
+    def folds_for(self, method) -> bool:
+        """Whether fits of ``method`` (a registered Method) get fold fits (:attr:`fold_fits`)."""
+        local = method.accepts("x0") and method.accepts("bounds")  # NM folds start at the estimate
+        return self.fold_fits == "all" or (self.fold_fits == "local" and local)
 
     def fingerprint(self) -> str:
         """SHA-256 of the canonical JSON of :meth:`to_dict` without ``realisations``
@@ -285,7 +300,8 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
                 protocol: str | None = DEFAULT_PROTOCOL,
                 forcing: str | None = None, disturbance_scaling: str | None = None,
                 remnant: str = "noise_ratio", interpolation: str = "linear", normalise: bool = True,
-                di_limits: str = "narrowed") -> StudySpec:
+                di_limits: str = "narrowed", fold_fits: str = "local",
+                fold_starts: int | None = None) -> StudySpec:
     """The specification of ``paper2``, ``paper1`` or ``umethods``.
 
     Parameters
@@ -350,11 +366,22 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         paper1: "narrowed" (default) leaves the DI pool entries outside
         :func:`paper1_di_window` out above d_CP = :data:`PAPER1_NARROW_AFTER`, as Paper I
         Sec. V-B does; "full" searches the whole Paper I Table IV limits at every density.
+    fold_fits : {"local", "all", "none"}
+        Which fits get their leave-one-run-out refits for the verdict (:data:`FOLD_FITS`).
+    fold_starts : int, optional
+        Starts of a Nelder–Mead fold fit (default
+        :data:`hoid.identify.resampling.FOLD_STARTS`, as the subject analysis).
     """
     check_option("study", name, STUDIES)
     check_option("remnant", remnant, REMNANT_MODES)
     check_option("interpolation", interpolation, INTERPOLATIONS)
     check_option("di_limits", di_limits, ("narrowed", "full"))
+    check_option("fold_fits", fold_fits, FOLD_FITS)
+    from hoid.identify.resampling import FOLD_STARTS
+
+    fold_starts = FOLD_STARTS if fold_starts is None else fold_starts
+    if isinstance(fold_starts, bool) or int(fold_starts) != fold_starts or fold_starts < 1:
+        raise ParameterError(f"fold_starts={fold_starts!r} must be an integer >= 1")
     if protocol is not None and str(protocol).strip().lower() in ("", "none"):
         protocol = None
     if disturbance_scaling is not None:
@@ -426,7 +453,8 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
     return StudySpec(name=name, cells=cells, variants=variants,
                      realisations=int(realisations), seed=int(seed), n_targets=int(n_targets),
                      df_spread=df, quick=bool(quick), remnant=remnant,
-                     interpolation=interpolation, normalise=bool(normalise), **setup)
+                     interpolation=interpolation, normalise=bool(normalise), fold_fits=fold_fits,
+                     fold_starts=int(fold_starts), **setup)
 
 
 def _protocol_cells(protocol: str, plants: Sequence[str], ratios: Sequence[float],

@@ -14,6 +14,10 @@ Scores of one fit (Paper II Sec. IV-B6, via :mod:`hoid.metrics`):
   ω_t, ω_d and the remnant frequencies up to the highest forcing frequency of the data
   (the same frequencies for every method of a data kind; ``vaf_method`` is what the
   method itself reports).
+* ``verdict``, ``reasons`` — the fit's verdict as the subject analysis gives it
+  (:func:`verdict_row`): fold fits, the default estimator's interval
+  (``se_<p>``, ``interval_quantile``), validation VAF, thresholds of
+  :mod:`hoid.identify.verdict`.
 
 DF spread (Eqs. 10–11): the suite's one definition,
 :func:`hoid.frequency.describing.describing_functions` (closed-loop DFs at ω_t and ω_d;
@@ -24,6 +28,7 @@ frequency), the same numbers a subject report gives on the same data.
 
 from __future__ import annotations
 
+import json
 import time
 from functools import lru_cache
 from typing import Any
@@ -32,8 +37,8 @@ import numpy as np
 
 from hoid.studies.spec import DF_SPREAD, Cell, StudySpec, Task
 
-__all__ = ["simulate_realisation", "run_task", "df_spread_row", "score_fit", "disturbance_input",
-           "remnant_gain"]
+__all__ = ["simulate_realisation", "run_task", "df_spread_row", "score_fit", "verdict_row",
+           "disturbance_input", "remnant_gain"]
 
 
 @lru_cache(maxsize=4)
@@ -109,14 +114,24 @@ def remnant_gain(spec: StudySpec, cell: Cell, kind: str) -> float | None:
     """
     if spec.remnant == "noise_ratio" or cell.noise_ratio <= 0:
         return None
+    use = "t" if spec.remnant == "shared_gain" else kind
+    # the same for every realisation of a cell: computed once per worker
+    return _expected_gain(spec.forcing, spec.disturbance_scaling if use == "td" else "", float(spec.fs),
+                          json.dumps(cell.to_dict(), sort_keys=True), use)
+
+
+@lru_cache(maxsize=32)
+def _expected_gain(forcing: str, scaling: str, fs: float, cell_json: str, use: str) -> float:
     from hoid.simulate import expected_remnant_gain
 
+    d = json.loads(cell_json)
+    cell = Cell(**d)
+    spec = StudySpec("", (), (), 1, forcing=forcing, fs=fs, disturbance_scaling=scaling or "plant_input")
     model = _model(cell)
-    use = "t" if spec.remnant == "shared_gain" else kind
-    fs = _forcing(spec.forcing)
-    return float(expected_remnant_gain(_plant(cell), model, model.vector(cell.params), fs.targets[0],
+    fs_ = _forcing(forcing)
+    return float(expected_remnant_gain(_plant(cell), model, model.vector(cell.params), fs_.targets[0],
                                        disturbance_input(spec, cell) if use == "td" else None,
-                                       noise_ratio=cell.noise_ratio, T_lr=cell.T_lr, fs=spec.fs))
+                                       noise_ratio=cell.noise_ratio, T_lr=cell.T_lr, fs=fs))
 
 
 def _base_row(task: Task, spec: StudySpec) -> dict[str, Any]:
@@ -187,22 +202,53 @@ def run_task(spec: StudySpec, task: Task, data) -> dict[str, Any]:
             if method.accepts("seed"):  # the multi-start NM draws its starts from the task seed
                 opts.setdefault("seed", task.seed)
             res = method(data, **opts)
+            wall = float(res.wall_time)
             params = {k: float(v) for k, v in res.params.items()}
             row.update({f"p_{k}": v for k, v in params.items()})
             row.update({f"true_{k}": float(v) for k, v in task.cell.params.items()})
-            row.update({f"se_{k}": float(v) for k, v in res.stderr.items()})
-            row.update(at_bound=",".join(res.at_bound), uncertainty_method=res.uncertainty_method)
             row.update(cost=float(res.cost), vaf_method=float(res.vaf), converged=bool(res.converged),
-                       nfev=int(res.nfev), wall_time=float(res.wall_time), message=str(res.message)[:200])
+                       nfev=int(res.nfev), wall_time=wall, message=str(res.message)[:200])
             row.update(score_fit(task.cell, data, _forcing(spec.forcing), params))
+            row.update(verdict_row(spec, task, method, data, res, opts))
         row["status"] = "ok"
     except Exception as exc:  # noqa: BLE001 - recorded, the study continues
         row.update(status="error", message=f"{type(exc).__name__}: {exc}"[:500],
                    wall_time=time.perf_counter() - t0)
+        if task.variant.method != DF_SPREAD:
+            row.update(verdict="failed", reasons="error")
     row["task_time"] = time.perf_counter() - t0
     # simulation time of the realisation this task consumed (shared by the tasks of a data kind)
     row["sim_time"] = float(getattr(data, "meta", {}).get("sim_time", np.nan))
     return row
+
+
+def verdict_row(spec: StudySpec, task: Task, method, data, res, opts) -> dict[str, Any]:
+    """The interval and verdict columns of one fit (:func:`hoid.identify.verdict.assess`,
+    as the subject analysis gives them, with its default estimator and thresholds).
+
+    ``se_<p>`` are the standard errors of the reported estimator (``uncertainty_method``;
+    empty: no interval), ``interval_quantile`` the quantile of its 95 % intervals
+    ``p̂ ± q·se``; ``vaf_forcing`` the VAF at ω_t ∪ ω_d the verdict judges,
+    ``validation_vaf`` and ``reference_vaf`` the held-out VAFs of the fold fits
+    (:attr:`StudySpec.fold_fits`), ``fold_time`` their seconds.
+    """
+    from hoid.frequency.umethod import vaf_of
+    from hoid.identify.verdict import assess
+
+    model = _model(task.cell)
+    vaf_f = float(vaf_of(data, model, res.vector(model.names), frequencies="forcing"))
+    a = assess(task.variant.method, data, res, opts, vaf=vaf_f, folds=spec.folds_for(method),
+               fold_starts=spec.fold_starts)
+    r = a.result
+    q = float((r.extra or {}).get("interval_quantile", np.nan))
+    out: dict[str, Any] = {f"se_{k}": float(v) for k, v in r.stderr.items()}
+    out.update(at_bound=",".join(r.at_bound), uncertainty_method=r.uncertainty_method,
+               interval_quantile=q, vaf_forcing=vaf_f, validation_vaf=float(a.validation_vaf),
+               reference_vaf=float(a.reference_vaf), n_folds=int(a.folds.n) if a.folds is not None else 0,
+               fold_time=float(a.fold_time), verdict=a.verdict.verdict, reasons=a.verdict.reason_text)
+    if a.message:
+        out["fold_message"] = a.message[:200]
+    return out
 
 
 def warm_up(spec: StudySpec) -> float:

@@ -27,7 +27,7 @@ SINGLE_FORCING = frozenset({"SSID", "CLDF_t", "U1_t", "U1_n"})
 
 NM5 = ["CLDF_t", "CLDF_td", "OLDF", "U1_t", "U2_td"]
 # fields that legitimately differ between two runs of the same task
-TIMING = {"wall_time", "task_time", "sim_time"}
+TIMING = {"wall_time", "task_time", "sim_time", "fold_time"}
 
 
 def _same_row(a: dict, b: dict) -> bool:
@@ -202,15 +202,17 @@ def test_tables_and_figures(paper2_quick, tmp_path):
     row = ms[(ms["method"] == "OLDF") & (ms["plant"] == "DI") & (ms["noise_ratio"] == 0.5)].iloc[0]
     assert row["mae_median"] == pytest.approx(float(np.median(g["mae"])))
     # the findings report quotes the table's numbers and judges them
-    from hoid.studies.report import findings
+    from hoid.studies.report import findings, holds_text
 
     rows = findings("paper2", tabs)
     # Paper II Sec. V-B1 states the U2_td figure as a mean ("lowest mean error of around 10%")
-    u2 = [r for r in rows if r["finding"].startswith("DI: U2_td mean MAE at NR = 0.5")]
-    mean = float(ms[(ms["method"] == "U2_td") & (ms["plant"] == "DI") & (ms["noise_ratio"] == 0.5)]["mae_mean"].iloc[0])
-    assert len(u2) == 1 and f"mean {mean:.3g} %" in u2[0]["ours"] and u2[0]["holds"] == (5 <= mean <= 15)
-    assert "lowest mean error of around 10%" in u2[0]["thesis"]
-    assert any(r["finding"].startswith("SI, NR = 0.5: spread of open-loop") for r in rows)
+    (u2,) = [r for r in rows if r["finding"].startswith("U2_td 'shows the lowest mean error of around 10%")]
+    mean = {p: float(ms[(ms["method"] == "U2_td") & (ms["plant"] == p) & (ms["noise_ratio"] == 0.5)]["mae_mean"].iloc[0])
+            for p in ("SI", "DI")}
+    assert u2["statistic"] == "mean" and f"DI {mean['DI']:.3g} %" in u2["ours"]
+    assert u2["holds"] == holds_text({p: 5 <= v <= 15 for p, v in mean.items()})
+    assert any(r["finding"].startswith("DF spread (Eqs. 10–11), SI") for r in rows)
+    assert all(r["statistic"] for r in rows)  # every thesis number names its statistic (or "none named")
     paths = make_figures("paper2", rep.results, tmp_path, dpi=40)  # low dpi: test time
     assert set(paths) == {"mae", "params_feedback", "params_feedforward", "freq_error", "df_spread", "time"}
     for p in paths.values():
@@ -297,8 +299,13 @@ def test_protocol_defines_the_study_and_overrides_are_recorded():
     d = o.to_dict()
     assert d["forcing"] == "vanderel2016" and d["disturbance_scaling"] == "plant_input"
     assert d["protocol"] == "bentinck2020" and o.fingerprint() != s.fingerprint()
-    # without a protocol or options the fingerprint keeps its old form (resume stays valid)
-    assert "disturbance_scaling" not in build_study("paper2", quick=True, protocol="none").to_dict()
+    # every setting that moves a row is in the fingerprint, the verdict's included
+    d0 = build_study("paper2", quick=True, protocol="none").to_dict()
+    assert d0["disturbance_scaling"] == "plant_input" and d0["protocol"] == ""
+    assert d0["verdict"] == {"fold_fits": "local", "fold_starts": 5, "min_vaf": 60.0,
+                             "max_validation_drop": 10.0, "max_halfwidth_ratio": 1.0}
+    assert build_study("paper2", quick=True, fold_fits="none").fingerprint() != \
+        build_study("paper2", quick=True).fingerprint()
     with pytest.raises(ParameterError, match="disturbance_scaling"):
         build_study("paper2", disturbance_scaling="plant_output")
     with pytest.raises(HoidError, match="unknown protocol 'nope'"):

@@ -147,32 +147,42 @@ def test_ssid_pool_window_is_the_argmin_of_the_windowed_pool(kind):
 
 # ----------------------------------------------------------------------------- page tables
 def _rows():
-    # two U2_td fits with known intervals: K_e covered (|1.3-1.25| = 0.05 <= 1.96*0.03),
-    # tau_v not covered (|0.30-0.23| = 0.07 > 1.96*0.02), zeta_nms on a bound (left out)
+    # two U2_td fits with known intervals p ± q·se.  r1 (Gauss-Newton, q = 1.96): K_e
+    # covered (|1.3-1.25| = 0.05 <= 0.0588), tau_v not (0.07 > 0.0392), zeta_nms on a bound
+    # (left out).  r2 (jackknife of 3 runs, q = t_0.975,2 = 4.3027): K_e not covered
+    # (0.05 > 0.0430), tau_v covered (0.001), zeta_nms an infinite interval (covers)
     base = {"status": "ok", "method_name": "U2_td", "method": "U2_td", "plant": "SI", "noise_ratio": 0.5,
-            "uncertainty_method": "gauss-newton", "true_K_e": 1.25, "true_tau_v": 0.23, "true_zeta_nms": 0.13}
+            "true_K_e": 1.25, "true_tau_v": 0.23, "true_zeta_nms": 0.13}
     r1 = dict(base, realisation=1, mae=10.0, p_K_e=1.3, se_K_e=0.03, p_tau_v=0.30, se_tau_v=0.02,
-              p_zeta_nms=0.05, se_zeta_nms=0.001, at_bound="zeta_nms")
+              p_zeta_nms=0.05, se_zeta_nms=0.001, at_bound="zeta_nms", uncertainty_method="gauss-newton",
+              interval_quantile=1.959963984540054, verdict="doubtful", reasons="at_bound:zeta_nms,low_vaf",
+              n_folds=3)
     r2 = dict(base, realisation=2, mae=20.0, p_K_e=1.2, se_K_e=0.01, p_tau_v=0.231, se_tau_v=0.01,
-              p_zeta_nms=0.2, se_zeta_nms=np.nan, at_bound="")
-    ss = dict(base, method_name="SSID", method="SSID", realisation=1, mae=40.0, p_K_e=1.0, se_K_e=0.5,
-              at_bound="")
+              p_zeta_nms=0.2, se_zeta_nms=np.inf, at_bound="", uncertainty_method="jackknife",
+              interval_quantile=4.302652729911275, verdict="good", reasons="", n_folds=3)
+    ss = dict(base, method_name="SSID", method="SSID", realisation=1, mae=40.0, p_K_e=1.0, at_bound="K_e",
+              uncertainty_method="", interval_quantile=np.nan, verdict="doubtful",
+              reasons="at_bound:K_e,no_interval", n_folds=0)
     return pd.DataFrame([r1, r2, ss])
 
 
 def test_measured_coverage_and_good_share_by_hand():
-    from hoid.studies.page import coverage, good_share, trust_table
+    from hoid.studies.page import coverage, good_share, reason_shares, trust_table
 
     df = _rows()
     u = df[df["method"] == "U2_td"]
-    # r1: K_e yes, tau_v no, zeta_nms at bound; r2: K_e no (0.05 > 0.0196), tau_v yes, zeta no se
-    assert coverage(u) == (0.5, 4)
-    assert np.isnan(good_share(u))                       # no verdict column: no share
-    assert good_share(u.assign(verdict=["good", "doubtful"])) == 0.5
+    assert coverage(u) == (0.6, 5)
+    # rows made before the quantile was recorded held Gauss-Newton errors (normal quantile)
+    assert coverage(u.iloc[:1].drop(columns="interval_quantile")) == (0.5, 2)
+    assert good_share(u) == 0.5
+    assert np.isnan(good_share(u.drop(columns="verdict")))  # no verdict column: no share
+    assert reason_shares(u) == "at_bound 50 %, low_vaf 50 %"
     t = trust_table(df)
-    assert "| SI | U2_td | 2 | no verdict | 4 | 50 % | gauss-newton |" in t
-    # an SSID grid-point curvature is never shown as an interval
-    assert "| SI | SSID | 1 | no verdict | 0 | no interval (grid-point curvature) | none |" in t
+    assert "| SI | U2_td | 2 | 50 % | at_bound 50 %, low_vaf 50 % | 5 | 60 % | gauss-newton, jackknife " \
+           "| 87 %, 92 % |" in t  # docs/identification.md: U2_td 1543/1764 Gauss-Newton, 1619/1764 jackknife
+    # a fit without an interval is never given one
+    assert "| SI | SSID | 1 | 0 % | at_bound 100 %, no_interval 100 % | 0 | no interval (no fold fits) " \
+           "| none | not measured |" in t
 
 
 def test_reproduction_tables_of_a_study(tmp_path):
@@ -182,10 +192,13 @@ def test_reproduction_tables_of_a_study(tmp_path):
     t = mae_table(df, ["SSID", "U2_td"])
     assert t.splitlines()[0] == "| plant | NR | SSID | U2_td |"
     assert "| SI | 0.5 | 40 | 15 (15) |" in t                 # one value; median (mean) of 10, 20
-    md = reproduction_markdown("paper2", df.assign(forcing="bentinck2020", disturbance_scaling="output_equivalent",
-                                                   protocol="bentinck2020"), command="python -m hoid study paper2")
+    df = df.assign(forcing="bentinck2020", disturbance_scaling="output_equivalent", protocol="bentinck2020",
+                   cost=1.0, vaf=90.0, eps_ol=1.0, eps_cl=1.0, wall_time=0.1)
+    md = reproduction_markdown("paper2", df, command="python -m hoid study paper2")
+    assert md.startswith("# Tables of study paper2 for docs/reproduction.md\n\nCommand: `python -m hoid study paper2`")
     assert "Realisations per noisy cell: 2." in md and "output_equivalent" in md
-    assert "## Noisy fits with a parameter on a bound" in md and "| SI | 0.5 | 0 % | 50 % |" in md
+    assert "**Noisy fits with a parameter on (or within 1 % of) a bound**" in md and "| SI | 0.5 | 100 % | 50 % |" in md
+    assert "| finding (thesis) | thesis | statistic the thesis names | ours | agrees? |" in md
 
 
 @pytest.mark.slow
