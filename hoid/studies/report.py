@@ -199,6 +199,8 @@ def _by_nr(ratios, med, mean, test) -> bool | str | None:
     if not any(a) and not any(b):
         return False
     nr = lambda ok: ", ".join(f"{r:g}" for r, o in zip(ratios, ok) if o) or "none"  # noqa: E731
+    if a == b:
+        return f"only at NR {nr(a)}"
     return f"with medians at NR {nr(a)}; with means at NR {nr(b)}"
 
 
@@ -244,11 +246,14 @@ def _paper2_frequency(ms, tabs, plants, noisy, methods) -> list[dict]:
             out.append(_row("ε_CL of OLDF 'at least a factor 5' above U2_td's (Sec. VI; realistic NR)", "≥ 5×",
                             "mean (Fig. 11)", "; ".join(f"{p} {_f(v)}×" for p, v in ratio.items()),
                             holds_text({p: bool(v >= 5) for p, v in ratio.items()})))
-    vaf = noisy_ms.groupby("plant")["vaf_mean"].agg(["min", "max"]) if len(noisy_ms) else pd.DataFrame()
-    out.append(_row("VAF 'about 95% for SI and 75% for DI' of SSID and CLDF_t (Sec. VI)", "—",
-                    "the experiment's VAFs (Sec. V-B3, Fig. 10 box plots), not the simulations'",
-                    "not comparable: simulation VAFs (means " + ", ".join(
-                        f"{_f(r['min'])}–{_f(r['max'])} % {p}" for p, r in vaf.iterrows()) + ")", None))
+    g = noisy_ms[noisy_ms["method"].isin(["SSID", "CLDF_t"])]
+    if len(g):
+        vaf = g.groupby("plant")["vaf_mean"].agg(["min", "max"])
+        out.append(_row("VAF 'about 95% for SI and 75% for DI' of SSID and CLDF_t (Sec. VI)", "—",
+                        "the experiment's VAFs (Sec. V-B3, Fig. 10 box plots), not the simulations'",
+                        "not comparable: our simulation VAFs of SSID and CLDF_t, means " + ", ".join(
+                            f"{_f(vaf.loc[p, 'min'])}–{_f(vaf.loc[p, 'max'])} % {p}" for p in plants if p in vaf.index),
+                        None))
     ds = tabs.get("df_spread", pd.DataFrame())
     if not ds.empty:
         g = ds[(ds["plant"] == "SI") & (ds["noise_ratio"] > 0)]
@@ -357,7 +362,8 @@ def _paper1(ms: pd.DataFrame, tabs, results) -> list[dict]:
         g = si[si["noise_ratio"] == 0].sort_values("d")
         if len(g) > 1:
             v = g["mae_median"].to_numpy(float)
-            out.append(_row(f"SI noiseless: 'the values decrease steadily until d_CP = {dmax}' (Sec. V-B)",
+            out.append(_row(f"SI noiseless: 'the values decrease steadily until d_CP = 12' (Sec. V-B; ours up to "
+                            f"d = {dmax})",
                             "decreasing", "one noiseless realisation",
                             " → ".join(f"{_f(x)} (d = {int(d)})" for x, d in zip(v, g["d"])),
                             True if np.all(np.diff(v) <= 0) else ("trend yes, not monotone" if v[-1] < v[0] else False)))
