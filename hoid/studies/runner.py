@@ -103,16 +103,18 @@ class CheckpointStore:
         return [json.loads(p.read_text(encoding="utf-8")) for p in sorted(self.tasks_dir.glob("*.json"))]
 
 
-def input_id(spec: StudySpec, task: Task) -> str:
+def input_id(spec: StudySpec, task: Task, verdict: dict[str, Any] | None = None) -> str:
     """Hash of everything that determines ``task``'s row (module docstring): equal ids
-    give equal rows up to the study's name and set-up columns."""
+    give equal rows up to the study's name and set-up columns.  ``verdict``: the spec's
+    verdict settings (``spec.to_dict()["verdict"]``), when the caller has them."""
     import hashlib
 
     kind = task.variant.data_kind
     d = {"cell": task.cell.to_dict(), "method": task.variant.method, "options": dict(task.variant.options),
          "realisation": task.realisation, "seed": task.seed, "data_seed": task.data_seed, "kind": kind,
          "study_seed": spec.seed, "forcing": spec.forcing, "n_targets": spec.n_targets, "fs": spec.fs,
-         "run_in": spec.run_in, "remnant": spec.remnant, "verdict": spec.to_dict()["verdict"]}
+         "run_in": spec.run_in, "remnant": spec.remnant,
+         "verdict": verdict if verdict is not None else spec.to_dict()["verdict"]}
     if kind == "td":  # target-only data never see the disturbance (hoid.studies.work)
         d.update(disturbance_scaling=spec.disturbance_scaling, interpolation=spec.interpolation,
                  normalise=spec.normalise)
@@ -225,7 +227,8 @@ def run_study(spec: StudySpec, out: str | Path, *, client=None, workers: int = 2
         raise HoidError("study has duplicate task keys; check the cells and method labels")
     done = store.done()
     todo: list[Task] = [t for t in tasks if t.key not in done]
-    ids = {t.key: input_id(spec, t) for t in todo}
+    vset = spec.to_dict()["verdict"]
+    ids = {t.key: input_id(spec, t, vset) for t in todo}
     n_reused = 0
     if reuse and todo:
         from hoid.studies.work import _base_row
