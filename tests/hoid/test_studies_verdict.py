@@ -11,6 +11,7 @@ from scipy import stats
 from hoid.identify.calibrated import default_estimator
 from hoid.identify.verdict import VERDICTS
 from hoid.studies import build_study, load_results, run_study
+from tests.hoid.test_studies import client  # noqa: F401  (a LocalCluster of 2 thread workers)
 
 
 def _rows(**kw):
@@ -97,17 +98,6 @@ def test_fold_fit_settings_change_the_intervals():
 
 
 # ----------------------------------------------------------------------------- reuse
-@pytest.fixture(scope="module")
-def client():
-    from hoid.studies.runner import make_client
-
-    c = make_client(workers=2, processes=False)
-    yield c
-    cluster = c.cluster
-    c.close()
-    cluster.close()
-
-
 SETUP = {"key", "study", "disturbance_scaling", "input_id", "reused_from"}
 TIMING = {"wall_time", "task_time", "sim_time", "fold_time"}
 
