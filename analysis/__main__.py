@@ -34,6 +34,7 @@ from pathlib import Path
 from hoid.errors import ArgumentParser, in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
 from hoid.identify.bounds import MAX_POOL_DENSITY
+from hoid.parallel import add_scheduler_options
 
 __all__ = ["main"]
 
@@ -85,12 +86,7 @@ def _parser() -> argparse.ArgumentParser:
                                      "python -m analysis batch data --out results --scheduler tls://lab1:8786 --security /etc/manctl/dask.toml"))
     b.add_argument("root", help="data folder with one sub-folder of run files per subject")
     b.add_argument("--out", required=True, help="output folder (OUT/<subject>/ per subject, OUT/_cohort/)")
-    b.add_argument("--scheduler", help="address of an existing Dask scheduler: tls://HOST:PORT "
-                                       "with --security, or tcp://127.0.0.1:PORT (default: "
-                                       "$DASK_SCHEDULER_ADDRESS, else a LocalCluster)")
-    b.add_argument("--security", metavar="FILE",
-                   help="TOML file naming the lab's CA certificate and this machine's "
-                        "certificate and key (ca_file, cert, key) for a tls:// scheduler")
+    add_scheduler_options(b, default="$DASK_SCHEDULER_ADDRESS, else a LocalCluster")
     b.add_argument("--workers", type=in_range("--workers", 1, 1024, integer=True), default=2,
                    help="LocalCluster workers (default: %(default)s)")
     b.add_argument("--threads", type=in_range("--threads", 1, 1024, integer=True), default=1,

@@ -26,7 +26,7 @@ from urllib.parse import urlparse
 from hoid.errors import HoidError, ParameterError
 
 __all__ = ["LOOPBACK", "local_cluster", "connect", "close", "check_address", "load_security",
-           "check_counts", "MAX_WORKERS", "MAX_THREADS", "SECURITY_KEYS"]
+           "check_counts", "add_scheduler_options", "MAX_WORKERS", "MAX_THREADS", "SECURITY_KEYS"]
 
 #: largest worker count of a LocalCluster (a machine's cores, many times over)
 MAX_WORKERS = 1024
@@ -37,6 +37,19 @@ SECURITY_KEYS = ("ca_file", "cert", "key")
 
 #: the interface local clusters bind to
 LOOPBACK = "127.0.0.1"
+
+
+def add_scheduler_options(parser: Any, *, default: str) -> None:
+    """Add ``--scheduler ADDRESS`` and ``--security FILE`` to a command line's parser: the
+    one wording of every command that can run on an existing Dask scheduler
+    (:func:`connect`, :func:`load_security`). ``default``: what the command does without
+    ``--scheduler``, e.g. ``"a LocalCluster"``."""
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="address of an existing Dask scheduler: tls://HOST:PORT with "
+                             f"--security, or tcp://127.0.0.1:PORT (default: {default})")
+    parser.add_argument("--security", metavar="FILE",
+                        help="TOML file naming the lab's CA certificate and this machine's "
+                             "certificate and key (ca_file, cert, key) for a tls:// scheduler")
 
 
 def check_counts(n_workers: int, threads_per_worker: int = 1) -> None:

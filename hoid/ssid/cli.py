@@ -13,6 +13,7 @@ import sys
 
 from hoid.errors import ArgumentParser, cli_main, in_range
 from hoid.exitcodes import epilog
+from hoid.parallel import add_scheduler_options
 
 __all__ = ["main", "build_parser"]
 
@@ -45,12 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "process, on numba threads)")
     ap.add_argument("--dashboard", action="store_true",
                     help="with --workers: serve the Dask dashboard on loopback, print its URL")
-    ap.add_argument("--scheduler", metavar="ADDRESS",
-                    help="search on an existing Dask scheduler: tls://HOST:PORT with --security, "
-                         "or tcp://127.0.0.1:PORT (instead of --workers)")
-    ap.add_argument("--security", metavar="FILE",
-                    help="TOML file naming the lab's CA certificate and this machine's "
-                         "certificate and key (ca_file, cert, key) for a tls:// scheduler")
+    add_scheduler_options(ap, default="none: the search runs here (--workers)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     return ap
 

@@ -22,6 +22,7 @@ from pathlib import Path
 from hoid.errors import ArgumentParser, HoidError, ParameterError, cli_main, in_range
 from hoid.exitcodes import epilog, ExitCode
 from hoid.identify.bounds import MAX_POOL_DENSITY
+from hoid.parallel import MAX_WORKERS, add_scheduler_options
 from hoid.studies.spec import DEFAULT_PROTOCOL, FOLD_FITS, INTERPOLATIONS
 
 __all__ = ["main", "build_parser"]
@@ -51,11 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("study", choices=("paper2", "paper1", "umethods", "forcing"),
                     help="forcing: the key paper2 cells for every forcing set x disturbance scaling")
     ap.add_argument("--quick", action="store_true", help="small version for tests and CI")
-    ap.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address: tls://HOST:PORT "
-                    "with --security, or tcp://127.0.0.1:PORT (default: a LocalCluster)")
-    ap.add_argument("--security", metavar="FILE", help="TOML file naming the lab's CA certificate and "
-                    "this machine's certificate and key (ca_file, cert, key) for a tls:// scheduler")
-    ap.add_argument("--workers", type=int, default=2, help="LocalCluster workers, 1 thread each (default 2)")
+    add_scheduler_options(ap, default="a LocalCluster")
+    ap.add_argument("--workers", type=in_range("--workers", 1, MAX_WORKERS, integer=True), default=2,
+                    help="LocalCluster workers, 1 thread each (default 2)")
     ap.add_argument("--dashboard", action="store_true",
                     help="serve the Dask dashboard on loopback and print its URL")
     ap.add_argument("--no-processes", action="store_true",
