@@ -118,6 +118,29 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: options that change how a study runs or is shown, never its results: left out of the
+#: command printed with the results (a page block regenerated with --report-only shows
+#: the command that computes it)
+_NOT_SHOWN = {"--report-only": 0, "--quiet": 0, "--no-warmup": 0, "--dashboard": 0,
+              "--no-processes": 0, "--page": 1, "--page-block": 1, "--reuse": 1, "--scheduler": 1,
+              "--security": 1, "--workers": 1}
+
+
+def _shown_command(argv: list[str] | None) -> str:
+    """The command line that computes a study's results, as printed beside them."""
+    words, out = list(argv if argv is not None else sys.argv[2:]), []
+    i = 0
+    while i < len(words):
+        w = words[i]
+        name = w.split("=", 1)[0]
+        if name in _NOT_SHOWN:
+            i += 1 + (_NOT_SHOWN[name] if "=" not in w else 0)
+            continue
+        out.append(w)
+        i += 1
+    return " ".join(["python -m hoid study", *out])
+
+
 def main(argv: list[str] | None = None) -> int:
     return cli_main("hoid study", lambda: _main(argv))
 
@@ -162,7 +185,7 @@ def _main(argv: list[str] | None) -> int:
               f"{rep.wall_time:.1f} s")
     tabs = write_tables(results, out)
     figs = make_figures(spec.name, results, out)
-    cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
+    cmd = _shown_command(argv)
     write_findings(spec.name, tabs, out, command=cmd, results=results)
     from hoid.studies.page import page_block, reproduction_markdown, update_page
 
@@ -225,7 +248,7 @@ def _forcing_main(args, argv) -> int:
 
             close(client, getattr(client, "cluster", None))
     table = side_by_side(results)
-    cmd = " ".join(["python -m hoid study", *(argv if argv is not None else sys.argv[2:])])
+    cmd = _shown_command(argv)
     path = write_side_by_side(table, out, command=cmd)
     if args.page:
         from hoid.studies.forcing import forcing_block
