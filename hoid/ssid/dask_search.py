@@ -40,7 +40,8 @@ def _reduce(outs: list[SearchOutcome], k: int) -> SearchOutcome:
         sum(o.cost_s for o in outs), sum(o.chunks for o in outs),
         {**{key: sum(o.extra.get(key, 0) for o in outs)
             for key in ("pruned_feedback_entries", "tested_feedback_entries",
-                        "group_skipped_feedback_entries", "fine_entries")},
+                        "group_skipped_feedback_entries", "partial_skipped_feedback_entries",
+                        "fine_entries")},
          "partitions": len(outs)})
 
 

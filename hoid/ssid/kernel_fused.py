@@ -18,8 +18,23 @@ touched at all (see docs/ssid.md, "Bound-first search"):
 2. **Entry bound** per τ_v: the same with the exact ``|T_k|`` (triangle inequality on
    Re c, the bound of :mod:`hoid.ssid.kernel`), computed for all T_lf at once with
    T_lf innermost (contiguous, vectorised).
+
+2'. **Partial bounds** (``partial=True``, the default search; replaces steps 1–2).  With
+   ``h_k = |H_k|`` and ``x_k = |T_k||P_k|``, the entry bound is
+   ``Ω0 − (Σ h_k x_k)²/Σ x_k² = min_α Σ_k (h_k − α x_k)²``; over a subset S of the
+   frequencies the same expression, ``Σ_S h_k² − (Σ_S h_k x_k)²/Σ_S x_k²``, is the
+   minimum of fewer non-negative terms: it is at most the entry bound, and grows as
+   frequencies are added.  The tables hold the frequencies in an order chosen on a sample
+   of the pool (:func:`hoid.ssid.search.bound_order`); the partial bound over the first
+   :data:`HEAD` of them is tested for all τ_v of a combo at once (contiguous loops over
+   τ_v), and the survivors' after each further frequency up to HEAD + 3, then over all
+   N_f, which is the entry bound of step 2.  An entry whose partial bound exceeds the
+   threshold at every T_lf is skipped.
 3. **Stability** (Nyquist count of :mod:`hoid.ssid.stability`) only for the entries
-   left; the crossovers of a combo are computed once, when the first τ_v survives.
+   left; the crossovers of a combo are computed once, when the first τ_v survives (with
+   a stability cache, once per process for all τ_v of the combo: stability depends on
+   the feedback parameters and the plant only, so later searches of the same pool read
+   it).
 4. The screened costs of the survivors, coarse to fine in ψ: Re c at every third τ_f
    (and the last), 4 entries per pass; between nodes ``|c(ψ) − c(ψ_i)| ≤
    Σ_k |g_k|·2 sin(ω_k d/2)`` (``g_k = conj(H_k) T_k P_k``, d the largest distance of
@@ -32,7 +47,12 @@ touched at all (see docs/ssid.md, "Bound-first search"):
 
 Every skipped entry has an exact lower bound above the threshold (the K-th best
 screened cost plus the screen tolerance δ), so the top-K list — and the argmin after
-the float64 refinement — is that of the full scan.  Entries bounded away are never
+the float64 refinement — is that of the full scan.  A partial bound is formed from the
+same |T_k| as the entry bound, by the same three sums of non-negative terms over fewer
+frequencies, and is compared with the same threshold, so its rounding error bound (a
+relative (m + 3)·ε on each sum of m terms, in any order) is below the entry bound's,
+which the screen tolerance covers; the order of the frequencies changes no bound by
+more than that rounding.  Entries bounded away are never
 stability-tested, so the kernel counts the stable entries among those tested only.
 """
 
@@ -46,10 +66,21 @@ import numpy as np
 from hoid.ssid.kernel import merge_topk
 from hoid.ssid.stability import crossovers, stable_given_crossovers
 
-__all__ = ["fused_chunk", "TV_GROUP"]
+__all__ = ["fused_chunk", "sample_t", "TV_GROUP", "HEAD"]
 
 #: τ_v values per group of the group bound (step 1)
 TV_GROUP = 6
+
+# fastmath: as in hoid.ssid.kernel; the bounds are compared with the threshold plus the
+# screen tolerance δ, which covers any rounding of their sums.
+# The flags leave out "nnan"/"ninf": a bound may be infinite (|R_k| = 1) and must compare
+# as such.  error_model="numpy": a division by zero gives inf or nan instead of raising
+# (no test in the loops, which lets them vectorise); an infinite or nan bound never
+# compares below the threshold, so such an entry is kept, never skipped.
+_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+#: flag bit of a filled stability-cache word (bits 0 .. n(τ_v) − 1: stable at τ_v)
+CACHED = np.int64(1) << 62
 
 
 @nb.njit(cache=True, fastmath=True, nogil=True)
@@ -74,9 +105,155 @@ def _gemm4_cols(W, MM, acc, j0, j1):
             acc[3, j] += u3 * x
 
 
+#: frequencies in the first partial bound (see :func:`_fused_impl`, step 2'): all τ_v of a
+#: combo are bounded over these together, in one loop
+HEAD = 4
+
+
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy", inline="always")
+def _loop_response(kind, g, tl_i, w0, z0, omega, cer, cei, Rr, Ri, ra):
+    """R_k = H_ce(jω_k)·H_eq(jω_k)·H_nms(jω_k) (the loop without e^{−jω_kτ_v}) and |R_k|,
+    for ``g`` = K_e·ω_nms² and lead/lag ``tl_i``."""
+    for k in range(omega.size):
+        w = omega[k]
+        dr = w0 * w0 - w * w          # 1/H_nms = (w0² − w²) + j 2ζ w0 w
+        di = 2.0 * z0 * w0 * w
+        if kind == 2:                 # K_e ω²(1 + j T_L ω)
+            nr, ni = g, g * tl_i * w
+        elif kind == 0:               # K_e ω² / (1 + j T_le ω)
+            den = 1.0 + (tl_i * w) ** 2
+            nr, ni = g / den, -g * tl_i * w / den
+        else:
+            nr, ni = g, 0.0
+        xr = cer[k] * nr - cei[k] * ni
+        xi = cer[k] * ni + cei[k] * nr
+        dd = dr * dr + di * di
+        Rr[k] = (xr * dr + xi * di) / dd
+        Ri[k] = (xi * dr - xr * di) / dd
+        ra[k] = math.sqrt(Rr[k] * Rr[k] + Ri[k] * Ri[k])
+
+
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy", inline="always")
+def _t_rows(k0, k1, Rr, Ri, ra, habs, erT, eiT, At, Bt):
+    """``At[k, j] = |H_k||T_k|``, ``Bt[k, j] = |T_k|²`` for frequencies ``k0 <= k < k1``
+    and every τ_v (index j), ``|T_k| = |R_k|/|1 + R_k e^{−jω_kτ_v}|``."""
+    for k in range(k0, k1):
+        rr = Rr[k]
+        ri = Ri[k]
+        rk = ra[k]
+        hk = habs[k]
+        for j in range(erT.shape[1]):   # contiguous over τ_v: vectorised
+            Lr = rr * erT[k, j] - ri * eiT[k, j]
+            Li = rr * eiT[k, j] + ri * erT[k, j]
+            sr = 1.0 + Lr
+            tt = rk / math.sqrt(sr * sr + Li * Li)
+            At[k, j] = hk * tt
+            Bt[k, j] = tt * tt
+
+
+@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy", inline="always")
+def _partial_sums(s1, s2, pabsT, qT, At, Bt, j, k0, k1, need):
+    """``s1 += Σ_k At[k, j]·|P_k|``, ``s2 += Σ_k Bt[k, j]·|P_k|²`` (all T_lf) over
+    ``k0 <= k < k1``, up to 4 frequencies per pass over T_lf (so the sums stay in
+    registers between them); returns how many T_lf fail ``s1² >= need·s2``."""
+    n = s1.size
+    k = k0
+    nfail = 0
+    while k < k1:
+        m = min(4, k1 - k)
+        nfail = 0
+        if m == 4:
+            a0 = At[k, j]
+            a1 = At[k + 1, j]
+            a2 = At[k + 2, j]
+            a3 = At[k + 3, j]
+            b0 = Bt[k, j]
+            b1 = Bt[k + 1, j]
+            b2 = Bt[k + 2, j]
+            b3 = Bt[k + 3, j]
+            for i in range(n):
+                v1 = s1[i] + a0 * pabsT[k, i] + a1 * pabsT[k + 1, i] + a2 * pabsT[k + 2, i] \
+                    + a3 * pabsT[k + 3, i]
+                v2 = s2[i] + b0 * qT[k, i] + b1 * qT[k + 1, i] + b2 * qT[k + 2, i] \
+                    + b3 * qT[k + 3, i]
+                s1[i] = v1
+                s2[i] = v2
+                nfail += v1 * v1 < need * v2
+        elif m == 3:
+            a0 = At[k, j]
+            a1 = At[k + 1, j]
+            a2 = At[k + 2, j]
+            b0 = Bt[k, j]
+            b1 = Bt[k + 1, j]
+            b2 = Bt[k + 2, j]
+            for i in range(n):
+                v1 = s1[i] + a0 * pabsT[k, i] + a1 * pabsT[k + 1, i] + a2 * pabsT[k + 2, i]
+                v2 = s2[i] + b0 * qT[k, i] + b1 * qT[k + 1, i] + b2 * qT[k + 2, i]
+                s1[i] = v1
+                s2[i] = v2
+                nfail += v1 * v1 < need * v2
+        elif m == 2:
+            a0 = At[k, j]
+            a1 = At[k + 1, j]
+            b0 = Bt[k, j]
+            b1 = Bt[k + 1, j]
+            for i in range(n):
+                v1 = s1[i] + a0 * pabsT[k, i] + a1 * pabsT[k + 1, i]
+                v2 = s2[i] + b0 * qT[k, i] + b1 * qT[k + 1, i]
+                s1[i] = v1
+                s2[i] = v2
+                nfail += v1 * v1 < need * v2
+        else:
+            a0 = At[k, j]
+            b0 = Bt[k, j]
+            for i in range(n):
+                v1 = s1[i] + a0 * pabsT[k, i]
+                v2 = s2[i] + b0 * qT[k, i]
+                s1[i] = v1
+                s2[i] = v2
+                nfail += v1 * v1 < need * v2
+        k += m
+    return nfail
+
+
+def _sample_t_impl(kind, ke, tl, tv, wn, zt, omega, cer, cei, habs, erT, eiT, idx, At, Bt):
+    """|H_k||T_k| and |T_k|² (rows of ``At``, ``Bt``, (n, nf)) of the feedback entries
+    ``idx`` (n, 5) = (K_e, T_L, τ_v, ω_nms, ζ_nms) grid indices (for the frequency order)."""
+    nf = omega.size
+    Rr = np.empty(nf)
+    Ri = np.empty(nf)
+    ra = np.empty(nf)
+    a1 = np.empty((nf, erT.shape[1]))
+    b1 = np.empty((nf, erT.shape[1]))
+    for e in range(idx.shape[0]):
+        w0 = wn[idx[e, 3]]
+        _loop_response(kind, ke[idx[e, 0]] * w0 * w0, tl[idx[e, 1]], w0, zt[idx[e, 4]], omega,
+                       cer, cei, Rr, Ri, ra)
+        _t_rows(0, nf, Rr, Ri, ra, habs, erT, eiT, a1, b1)
+        for k in range(nf):
+            At[e, k] = a1[k, idx[e, 2]]
+            Bt[e, k] = b1[k, idx[e, 2]]
+    return 0
+
+
+_sample_t = nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")(_sample_t_impl)
+
+
+def sample_t(tables, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(|H||T|, |T|²)`` per frequency, (n, nf) each, of feedback entries ``idx`` (n, 5)."""
+    t = tables
+    n = idx.shape[0]
+    At = np.empty((n, t.omega.size))
+    Bt = np.empty((n, t.omega.size))
+    _sample_t(t.kind, t.ke, t.tl, t.tv, t.wn, t.zt, t.omega, t.cer, t.cei, t.habs, t.erT, t.eiT,
+              np.ascontiguousarray(idx, dtype=np.int64), At, Bt)
+    return At, Bt
+
+
 def _fused_impl(c0, c1, kind, r, K_plant, ke, tl, tv, wn, zt, margin, omega, hr, hi, cer, cei,
                 er, ei, MMt, MMc, nodes, sk, sk2, qT, pabsT, habs, n_lf, n_psi, omega0, alpha_pos, thr0, delta,
-                topq, topi, nstable, ntested, nskip_group, nfine, nparts):
+                topq, topi, nstable, ntested, nskip_group, nfine, nparts, partial, erT, eiT, h2c, segs,
+                scache):
     """Scan rational combos ``[c0, c1)`` in ``nparts`` parts; per part a top-K.
 
     Argument order (all arrays C-contiguous): combo range ``c0, c1``; plant ``kind``
@@ -89,7 +266,14 @@ def _fused_impl(c0, c1, kind, r, K_plant, ke, tl, tv, wn, zt, margin, omega, hr,
     (d: largest distance of a ψ from its nearest node, s); ``qT`` =
     |P|² and ``pabsT`` = |P| as (nf, n_lf); ``habs`` = |H|; sizes ``n_lf, n_psi``;
     ``omega0`` = Σ|H|²; ``alpha_pos``; threshold ``thr0`` and tolerance ``delta``;
-    outputs ``topq, topi`` (nparts, K), ``nstable, ntested, nskip_group, nfine`` (nparts,).
+    outputs ``topq, topi`` (nparts, K), ``nstable, ntested, nskip_group, nfine`` (nparts,);
+    ``partial``: bound with the partial sums of step 2' instead of steps 1–2, with the
+    τ_v rotations ``erT, eiT`` as (nf, n_tv), ``h2c`` the cumulative sums of |H_k|² and
+    ``segs`` the frequency counts after which a partial bound is tested (increasing,
+    the last = nf); ``nskip_group`` then counts the feedback entries that a partial
+    bound skipped.  ``scache``: the stability of every τ_v of combo c as the bits of
+    ``scache[c]`` (bit :data:`CACHED` set once they are known; filled here), or an empty
+    array for no cache.
     """
     n_tl, n_wn, n_zt = tl.size, wn.size, zt.size
     n_tv = tv.size
@@ -111,6 +295,9 @@ def _fused_impl(c0, c1, kind, r, K_plant, ke, tl, tv, wn, zt, margin, omega, hr,
         tlo = np.empty(nf)
         s1 = np.empty(n_lf)
         s2 = np.empty(n_lf)
+        At = np.empty((nf, n_tv))
+        Bt = np.empty((nf, n_tv))
+        nfl = np.empty(n_tv, dtype=np.int64)
         itvs = np.empty(n_tv + 4, dtype=np.int64)
         lfok = np.zeros((n_tv, n_lf), dtype=np.bool_)
         accc = np.empty((4, MMc.shape[1]), dtype=dt)
@@ -134,28 +321,71 @@ def _fused_impl(c0, c1, kind, r, K_plant, ke, tl, tv, wn, zt, margin, omega, hr,
                 continue
             w0 = wn[iwn]
             z0 = zt[izt]
-            g = ke[ike] * w0 * w0
-            for k in range(nf):
-                w = omega[k]
-                dr = w0 * w0 - w * w
-                di = 2.0 * z0 * w0 * w
-                if kind == 2:
-                    nr, ni = g, g * tl[itl] * w
-                elif kind == 0:
-                    den = 1.0 + (tl[itl] * w) ** 2
-                    nr, ni = g / den, -g * tl[itl] * w / den
-                else:
-                    nr, ni = g, 0.0
-                xr = cer[k] * nr - cei[k] * ni
-                xi = cer[k] * ni + cei[k] * nr
-                dd = dr * dr + di * di
-                Rr[k] = (xr * dr + xi * di) / dd
-                Ri[k] = (xi * dr - xr * di) / dd
-                ra[k] = math.sqrt(Rr[k] * Rr[k] + Ri[k] * Ri[k])
+            _loop_response(kind, ke[ike] * w0 * w0, tl[itl], w0, z0, omega, cer, cei, Rr, Ri, ra)
             thr = min(thr0, topq[p, K - 1]) + delta
             need = omega0 - thr
             ns = 0
-            for g0 in range(0, n_tv, TV_GROUP):
+            if partial:
+                # 2'. partial bounds.  For a frequency subset S (the first m of the table's
+                #     order), Ω0_S − (Σ_S a_k|T_k|)²/Σ_S b_k|T_k|² = min_α Σ_S |h_k − α x_k|²
+                #     (h_k = |H_k|, x_k = |T_k||P_k|) only grows as frequencies are added
+                #     and ends at the entry bound, so it bounds Q from below too: an entry
+                #     whose partial bound exceeds the threshold at every T_lf is skipped
+                #     after m of the N_f frequencies.  First the HEAD frequencies for all
+                #     τ_v at once (long contiguous loops), then the survivors one by one.
+                m0 = segs[0]
+                _t_rows(0, m0, Rr, Ri, ra, habs, erT, eiT, At, Bt)
+                need0 = h2c[m0 - 1] - thr
+                head = m0 == HEAD and m0 < nf and need0 > 0.0
+                nleft = n_tv
+                if head:
+                    for j in range(n_tv):
+                        nfl[j] = 0
+                    for ilf in range(n_lf):
+                        p0 = pabsT[0, ilf]
+                        p1 = pabsT[1, ilf]
+                        p2 = pabsT[2, ilf]
+                        p3 = pabsT[3, ilf]
+                        q0 = qT[0, ilf]
+                        q1 = qT[1, ilf]
+                        q2 = qT[2, ilf]
+                        q3 = qT[3, ilf]
+                        for j in range(n_tv):
+                            v1 = p0 * At[0, j] + p1 * At[1, j] + p2 * At[2, j] + p3 * At[3, j]
+                            v2 = q0 * Bt[0, j] + q1 * Bt[1, j] + q2 * Bt[2, j] + q3 * Bt[3, j]
+                            nfl[j] += v1 * v1 < need0 * v2
+                    nleft = 0
+                    for j in range(n_tv):
+                        nleft += nfl[j] < n_lf
+                    skipc += n_tv - nleft
+                if nleft == 0:
+                    continue
+                _t_rows(m0, nf, Rr, Ri, ra, habs, erT, eiT, At, Bt)
+                for itv in range(n_tv):
+                    if head and nfl[itv] == n_lf:
+                        continue
+                    for ilf in range(n_lf):
+                        s1[ilf] = 0.0
+                        s2[ilf] = 0.0
+                    k0 = 0
+                    nfail = 0
+                    for sg in range(segs.size):
+                        k1 = segs[sg]
+                        last = sg == segs.size - 1
+                        need_p = need if last else h2c[k1 - 1] - thr
+                        nfail = _partial_sums(s1, s2, pabsT, qT, At, Bt, itv, k0, k1, need_p)
+                        k0 = k1
+                        if not last and need_p > 0.0 and nfail == n_lf:
+                            break
+                    if k0 < nf:             # skipped by a partial bound
+                        skipc += 1
+                        continue
+                    if nfail < n_lf:        # the entry bound passes at some T_lf
+                        for ilf in range(n_lf):
+                            lfok[itv, ilf] = not s1[ilf] * s1[ilf] < need * s2[ilf]
+                        itvs[ns] = itv
+                        ns += 1
+            for g0 in range(0, 0 if partial else n_tv, TV_GROUP):
                 g1 = min(n_tv, g0 + TV_GROUP)
                 # 1. group bound over τ_v in [tv[g0], tv[g1-1]]: the phase of L_k sweeps an
                 #    arc; cos over that arc gives the extremes of |1 + L_k|² = 1 + r² + 2 r cos
@@ -223,13 +453,30 @@ def _fused_impl(c0, c1, kind, r, K_plant, ke, tl, tv, wn, zt, margin, omega, hr,
                 continue
             # 3. stability of the survivors only
             tested += ns
-            n_x = crossovers(kind, r, K_plant, ke[ike], tl[itl], w0, z0, wc, phc, sc)
             nk = 0
-            for e in range(ns):
-                itv = itvs[e]
-                if stable_given_crossovers(n_x, wc, phc, sc, tv[itv], margin):
-                    itvs[nk] = itv
-                    nk += 1
+            if scache.size:
+                # stability depends on the feedback parameters only: known from an
+                # earlier search of the same pool and plant, or found now for all τ_v
+                word = scache[c]
+                if word == 0:
+                    n_x = crossovers(kind, r, K_plant, ke[ike], tl[itl], w0, z0, wc, phc, sc)
+                    word = CACHED
+                    for itv in range(n_tv):
+                        if stable_given_crossovers(n_x, wc, phc, sc, tv[itv], margin):
+                            word |= np.int64(1) << itv
+                    scache[c] = word
+                for e in range(ns):
+                    itv = itvs[e]
+                    if (word >> itv) & 1:
+                        itvs[nk] = itv
+                        nk += 1
+            else:
+                n_x = crossovers(kind, r, K_plant, ke[ike], tl[itl], w0, z0, wc, phc, sc)
+                for e in range(ns):
+                    itv = itvs[e]
+                    if stable_given_crossovers(n_x, wc, phc, sc, tv[itv], margin):
+                        itvs[nk] = itv
+                        nk += 1
             ns = nk
             cnt += ns
             # 4. screened costs of the survivors, 4 entries per pass: first Re c at the
@@ -338,22 +585,25 @@ def _fused_impl(c0, c1, kind, r, K_plant, ke, tl, tv, wn, zt, margin, omega, hr,
     return 0
 
 
-# fastmath: as in hoid.ssid.kernel; the bounds are compared with the threshold plus the
-# screen tolerance δ, which covers any rounding of their sums.
-# The flags leave out "nnan"/"ninf": a bound may be infinite (|R_k| = 1) and must compare
-# as such.
-_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
-_fused_par = nb.njit(parallel=True, cache=True, fastmath=_FM)(_fused_impl)
-_fused_ser = nb.njit(cache=True, fastmath=_FM, nogil=True)(_fused_impl)
+_fused_par = nb.njit(parallel=True, cache=True, fastmath=_FM, error_model="numpy")(_fused_impl)
+_fused_ser = nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")(_fused_impl)
+
+
+_NO_CACHE = np.zeros(0, dtype=np.int64)
 
 
 def fused_chunk(c0: int, c1: int, tables, k: int, *, parallel: bool = True,
-                threshold: float = np.inf, delta: float = 0.0):
+                threshold: float = np.inf, delta: float = 0.0, partial: bool = True,
+                stability_cache: np.ndarray | None = None):
     """Top-``k`` (Q, canonical entry index) of combos ``c0..c1`` with bound-first pruning.
 
-    Returns ``(q, idx, stable, tested, skipped, fine)``: the stable entries among those
-    stability-tested, the feedback entries tested, the feedback entries skipped by the
-    group bound, and the (entry, T_lf) pairs evaluated at every τ_f.
+    ``partial``: bound with the partial sums (step 2') instead of the τ_v-group and entry
+    bounds (steps 1–2).  Returns ``(q, idx, stable, tested, skipped, fine)``: the stable
+    entries among those stability-tested, the feedback entries tested, the feedback
+    entries skipped before the entry bound (by a partial bound, or by the group bound),
+    and the (entry, T_lf) pairs evaluated at every τ_f.  ``stability_cache``: int64
+    (n_combos,) of the pool and plant, zeros where unknown (see ``scache`` of
+    :func:`_fused_impl`); it is filled in place.
     """
     t = tables
     nparts = max(1, min(c1 - c0, 4 * nb.get_num_threads())) if parallel else 1
@@ -366,6 +616,8 @@ def fused_chunk(c0: int, c1: int, tables, k: int, *, parallel: bool = True,
     fn = _fused_par if parallel else _fused_ser
     fn(c0, c1, t.kind, t.r, t.K, t.ke, t.tl, t.tv, t.wn, t.zt, t.margin, t.omega, t.hr, t.hi,
        t.cer, t.cei, t.er, t.ei, t.MMt, t.MMc, t.nodes, t.sk, t.sk2, t.qT, t.pabsT, t.habs, t.n_lf, t.n_psi, t.omega0,
-       t.alpha_pos, float(threshold), float(delta), topq, topi, nst, nte, nsk, nfi, nparts)
+       t.alpha_pos, float(threshold), float(delta), topq, topi, nst, nte, nsk, nfi, nparts,
+       bool(partial), t.erT, t.eiT, t.h2c, t.segs,
+       _NO_CACHE if stability_cache is None else stability_cache)
     q, i = merge_topk(topq.ravel(), topi.ravel(), k)
     return q, i, int(nst.sum()), int(nte.sum()), int(nsk.sum()), int(nfi.sum())

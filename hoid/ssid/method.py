@@ -138,7 +138,7 @@ def ssid(data, *, pool: CandidatePool | None = None, density: int | None = None,
         Split the pool over the cluster's workers (min-reduce).
     n_partitions : int, optional
         Number of Dask tasks (default: 4 per worker thread).
-    algorithm : {"bound-first", "baseline"}
+    algorithm : {"bound-first", "group-bound", "baseline"}
         Pool search (:data:`hoid.ssid.search.ALGORITHMS`; same answer).
     pool_window : mapping plant kind -> {name: (min, max)}, optional
         For data of that plant kind, search only the pool's grid values inside the

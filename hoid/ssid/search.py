@@ -17,9 +17,12 @@ larger K.
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,17 +31,21 @@ import numpy as np
 
 from hoid.errors import DataError, ParameterError, check_option
 from hoid.ssid.kernel import cost_chunk, merge_topk, stability_chunk
-from hoid.ssid.kernel_fused import fused_chunk
+from hoid.ssid.kernel_fused import HEAD, fused_chunk, sample_t
 from hoid.ssid.pool import CandidatePool
 from hoid.ssid.reference import entry_costs
 from hoid.ssid.stability import KIND_CODE, plant_order
 
 __all__ = ["ALGORITHMS", "Tables", "SearchOutcome", "build_tables", "search_pool", "refine", "combo_count"]
 
-#: "bound-first": :mod:`hoid.ssid.kernel_fused` (combo and entry bounds before stability,
-#: threshold seeded by a sub-pool scan); "baseline": the separate stability mask and cost
-#: kernel of :mod:`hoid.ssid.kernel` (kept as the benchmark's baseline).
-ALGORITHMS = ("bound-first", "baseline")
+#: "bound-first": :mod:`hoid.ssid.kernel_fused` with partial-frequency bounds before
+#: stability (frequencies in :func:`bound_order`, threshold seeded by a sub-pool scan);
+#: "group-bound": the same kernel with the τ_v-group and entry bounds over all
+#: frequencies instead (the previous default, kept as a benchmark baseline);
+#: "baseline": the separate stability mask and cost kernel of :mod:`hoid.ssid.kernel`.
+#: All three return the same answer.
+ALGORITHMS = ("bound-first", "group-bound", "baseline")
+_BOUND_ALGORITHMS = ("bound-first", "group-bound")
 
 
 @dataclass
@@ -78,6 +85,12 @@ class Tables:
     sk2: np.ndarray | None = None       # min(h²ω_k²/8, 2): interpolation error between nodes
     nodes: np.ndarray | None = None     # indices of the coarse τ_f nodes
     MMt: np.ndarray | None = None       # MM transposed (n_lf·n_psi, 2 N_f)
+    erT: np.ndarray | None = None       # er, ei as (N_f, n_tv) (partial bounds)
+    eiT: np.ndarray | None = None
+    h2c: np.ndarray | None = None       # cumulative sums of |H_k|² in the tables' order
+    segs: np.ndarray | None = None      # frequency counts after which a partial bound is tested
+    freq_order: np.ndarray | None = None  # the tables' frequencies as indices into the data's
+    cache_stability: bool = False       # keep the stability results (stability_cache)
 
 
 def combo_count(pool: CandidatePool) -> int:
@@ -87,8 +100,14 @@ def combo_count(pool: CandidatePool) -> int:
 
 def build_tables(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 0.0,
                  alpha_pos: bool = False, dtype: str = "float64", prune: bool = True,
-                 algorithm: str = "bound-first") -> Tables:
-    """Precompute everything the kernels need (all tiny: N_f × n_lf × n_ψ at most)."""
+                 algorithm: str = "bound-first", freq_order: np.ndarray | None = None) -> Tables:
+    """Precompute everything the kernels need (all tiny: N_f × n_lf × n_ψ at most).
+
+    The tables hold the frequencies in ``freq_order`` (indices into ``omega``; default
+    :func:`bound_order` for "bound-first", else as given): every cost is a sum over the
+    frequencies, so the order changes the screened values only by rounding, which the
+    screen tolerance covers; the refinement uses the data as given.
+    """
     check_option("algorithm", algorithm, ALGORITHMS)
     omega = np.ascontiguousarray(omega, dtype=float)
     H = np.ascontiguousarray(H, dtype=complex)
@@ -100,6 +119,16 @@ def build_tables(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 
     check_option("dtype", dtype, ("float32", "float64"))
     if not (phase_margin >= 0 and math.isfinite(phase_margin)):
         raise ParameterError(f"phase_margin={phase_margin!r} must be finite and >= 0 (rad)")
+    if freq_order is None:
+        freq_order = np.arange(omega.size)
+        if algorithm == "bound-first" and prune and omega.size > HEAD:
+            freq_order = bound_order(build_tables(omega, H, plant, pool, phase_margin=phase_margin,
+                                                  alpha_pos=alpha_pos, dtype=dtype,
+                                                  freq_order=freq_order))
+    freq_order = np.asarray(freq_order, dtype=np.int64)
+    if not np.array_equal(np.sort(freq_order), np.arange(omega.size)):
+        raise ParameterError(f"freq_order must be a permutation of 0..{omega.size - 1}")
+    omega, H = np.ascontiguousarray(omega[freq_order]), np.ascontiguousarray(H[freq_order])
     r, K = plant_order(plant)
     ce = plant.freqresp(omega)
     g = pool.grids
@@ -126,7 +155,67 @@ def build_tables(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 
         n_combos=combo_count(pool), habs=np.abs(H), pabs=np.ascontiguousarray(np.abs(P)),
         prune=bool(prune), algorithm=algorithm,
         qT=np.ascontiguousarray((np.abs(P) ** 2).T), pabsT=np.ascontiguousarray(np.abs(P).T),
-        MMc=MMc, sk=sk, sk2=sk2, nodes=nodes, MMt=np.ascontiguousarray(MM.T))
+        MMc=MMc, sk=sk, sk2=sk2, nodes=nodes, MMt=np.ascontiguousarray(MM.T),
+        erT=np.ascontiguousarray(E.real.T), eiT=np.ascontiguousarray(E.imag.T),
+        h2c=np.cumsum(np.abs(H) ** 2), segs=_checkpoints(omega.size), freq_order=freq_order)
+
+
+def _checkpoints(nf: int) -> np.ndarray:
+    """Frequency counts after which the partial bound is tested: HEAD, HEAD + 1, ...,
+    HEAD + 3 and N_f (measured on paper2 DI data: after 4 of the 10 frequencies 85–99 %
+    of the entries a partial bound can skip are skipped, after 7 more than 95 %)."""
+    return np.array(sorted({min(nf, HEAD + i) for i in range(4)} | {nf}), dtype=np.int64)
+
+
+#: entries sampled by :func:`bound_order`, and the share of them whose bound the
+#: threshold it optimises for lets pass (the noisy paper2 DI data end with 1–8 % of
+#: random entries below the final threshold)
+ORDER_SAMPLE = 3000
+ORDER_QUANTILE = 0.02
+
+
+def bound_order(tables: Tables, *, n: int = ORDER_SAMPLE, seed: int = 0) -> np.ndarray:
+    """Frequency order for the partial bounds of the "bound-first" search.
+
+    On a seeded random sample of feedback entries of the pool, the threshold is the
+    :data:`ORDER_QUANTILE` quantile of their entry bounds; the first :data:`HEAD`
+    frequencies are the subset whose partial bound skips most of the sample at that
+    threshold (all subsets for N_f <= 11, else the best pair extended greedily), the next
+    three are added greedily, the rest keep their order.  Only the speed depends on it.
+    """
+    t = tables
+    nf = t.omega.size
+    if nf <= HEAD:
+        return np.arange(nf)
+    rng = np.random.default_rng(seed)
+    idx = np.stack([rng.integers(0, g.size, n) for g in (t.ke, t.tl, t.tv, t.wn, t.zt)], axis=1)
+    a, b = sample_t(t, idx)
+    h2 = t.habs ** 2
+
+    def bound(S):
+        S = list(S)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            s1, s2 = a[:, S] @ t.pabsT[S], b[:, S] @ t.qT[S]
+            return h2[S].sum() - s1 * s1 / s2          # (n, n_lf); nan where undefined
+
+    full = bound(range(nf))
+    lb = np.where(np.isnan(full), np.inf, full).min(axis=1)
+    lb = lb[np.isfinite(lb)]
+    if lb.size == 0:
+        return np.arange(nf)
+    thr = float(np.quantile(lb, ORDER_QUANTILE))
+
+    def skipped(S):
+        with np.errstate(invalid="ignore"):
+            return int(np.sum(np.all(bound(S) > thr, axis=1)))
+
+    if math.comb(nf, HEAD) <= 330:
+        order = list(max(itertools.combinations(range(nf), HEAD), key=skipped))
+    else:
+        order = list(max(itertools.combinations(range(nf), 2), key=skipped))
+    while len(order) < min(nf, HEAD + 3):
+        order.append(max((k for k in range(nf) if k not in order), key=lambda k: skipped(order + [k])))
+    return np.array(order + [k for k in range(nf) if k not in order], dtype=np.int64)
 
 
 #: stride of the coarse τ_f nodes of the bound-first kernel (every 6th value and the
@@ -150,6 +239,34 @@ def _coarse_psi(MM: np.ndarray, psi: np.ndarray, omega: np.ndarray, *, n_lf: int
     return (np.ascontiguousarray(MM[:, cols]), np.ascontiguousarray(nodes, dtype=np.int64),
             np.ascontiguousarray(sk * (1 + 1e-12) + 1e-300),
             np.ascontiguousarray(sk2 * (1 + 1e-12) + 1e-300))
+
+
+#: pools (with plant and margin) whose stability results are kept by the bound-first
+#: search, most recently used last; 8 bytes per rational combo (24 MB for the full DI pool)
+STABILITY_CACHE_SIZE = 4
+_stability_caches: OrderedDict = OrderedDict()
+_stability_lock = threading.Lock()
+
+
+def stability_cache(tables: Tables) -> np.ndarray | None:
+    """The stability results of the pool and plant of ``tables`` kept by this process
+    (int64 per rational combo: bit i: stable at τ_v index i, bit :data:`hoid.ssid.kernel_fused.CACHED`: known;
+    zeros where not yet computed), or None where n(τ_v) > 62.  Stability depends only on
+    the feedback parameters, the plant and the margin, not on the data, so successive
+    searches of one pool (a study's realisations) find most of it computed."""
+    t = tables
+    if t.tv.size > 62:
+        return None
+    key = (t.kind, t.r, float(t.K), float(t.margin),
+           *(np.ascontiguousarray(g, dtype=float).tobytes() for g in (t.ke, t.tl, t.tv, t.wn, t.zt)))
+    with _stability_lock:
+        arr = _stability_caches.pop(key, None)
+        if arr is None:
+            arr = np.zeros(t.n_combos, dtype=np.int64)
+        _stability_caches[key] = arr
+        while len(_stability_caches) > STABILITY_CACHE_SIZE:
+            _stability_caches.popitem(last=False)
+    return arr
 
 
 def screen_tolerance(tables: Tables) -> float:
@@ -193,7 +310,7 @@ def scan_range(tables: Tables, c0: int, c1: int, k: int, *, chunk: int | None = 
     """
     if chunk is None:
         chunk = max(256, (1 << 18) // max(1, tables.tv.size))
-    if tables.algorithm == "bound-first" and tables.prune:
+    if tables.algorithm in _BOUND_ALGORITHMS and tables.prune:
         return _scan_bound_first(tables, c0, c1, k, chunk=chunk, parallel=parallel,
                                  progress=progress, threshold=min(threshold, tables.seed_threshold))
     bar = _progress(c1 - c0, progress)
@@ -235,13 +352,16 @@ def _scan_bound_first(tables: Tables, c0: int, c1: int, k: int, *, chunk: int, p
     ti = np.empty(0, dtype=np.int64)
     nst = ntest = nskip = nch = nfine = 0
     delta = screen_tolerance(tables)
+    partial = tables.algorithm == "bound-first"
+    scache = stability_cache(tables) if partial and tables.cache_stability else None
     t0 = time.perf_counter()
     try:
         for a in range(c0, c1, chunk):
             b = min(c1, a + chunk)
             thr = tq[-1] if tq.size == k else np.inf
             q, i, n, nt, nsk, nfi = fused_chunk(a, b, tables, k, parallel=parallel,
-                                           threshold=min(thr, threshold), delta=delta)
+                                                threshold=min(thr, threshold), delta=delta,
+                                                partial=partial, stability_cache=scache)
             nst += n
             ntest += nt
             nskip += nsk
@@ -255,19 +375,22 @@ def _scan_bound_first(tables: Tables, c0: int, c1: int, k: int, *, chunk: int, p
             bar.close()
     n_tv = tables.tv.size
     return SearchOutcome(tq, ti, nst, 0.0, time.perf_counter() - t0, nch,
-                         {"tested_feedback_entries": ntest, "group_skipped_feedback_entries": nskip,
+                         {"tested_feedback_entries": ntest,
+                          ("partial_skipped_feedback_entries" if partial
+                           else "group_skipped_feedback_entries"): nskip,
                           "fine_entries": nfine,
                           "pruned_feedback_entries": (c1 - c0) * n_tv - ntest})
 
 
 def _seed_threshold(omega, H, plant, pool: CandidatePool, k: int, *, phase_margin: float,
-                    alpha_pos: bool, dtype: str, parallel: bool) -> float:
+                    alpha_pos: bool, dtype: str, parallel: bool, algorithm: str = "bound-first",
+                    freq_order: np.ndarray | None = None) -> float:
     """K-th best screened Q of a sub-pool (every 3rd value of each feedback grid, all
     T_lf and τ_f): its entries are pool entries, so it bounds the pool's K-th best from
     above and lets the full scan prune from its first chunk."""
     sub = pool.subset(**{n: slice(None, None, 3) for n in pool.names if n != "T_lf"})
     t = build_tables(omega, H, plant, sub, phase_margin=phase_margin, alpha_pos=alpha_pos,
-                     dtype=dtype)
+                     dtype=dtype, algorithm=algorithm, freq_order=freq_order)
     out = scan_range(t, 0, t.n_combos, k, parallel=parallel, progress=False)
     return float(out.top_q[-1]) if out.top_q.size == k else np.inf
 
@@ -325,10 +448,12 @@ def search_pool(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 0
                 algorithm: str = "bound-first") -> dict[str, Any]:
     """Full SSID search of ``pool`` on closed-loop data ``H`` = X/F_t at ``omega``.
 
-    ``algorithm`` is one of :data:`ALGORITHMS` (same answer; "baseline" is the slower
-    search kept for the benchmark).  With "bound-first", ``stable_entries`` counts the
-    stable entries among those stability-tested (entries bounded away are not tested);
-    ``tested_entries`` says how many were.
+    ``algorithm`` is one of :data:`ALGORITHMS` (same answer; "group-bound" and
+    "baseline" are the slower searches kept for the benchmarks).  With "bound-first" and
+    "group-bound", ``stable_entries`` counts the stable entries among those
+    stability-tested (entries bounded away are not tested); ``tested_entries`` says how
+    many were.  "bound-first" keeps the stability results of the pool for later searches
+    of the same pool and plant in this process (:func:`stability_cache`).
 
     ``scan(tables, k)`` may replace the local scan (the Dask path passes one).
     Returns a dict: ``best`` (entry dict with cost, α, parameters), ``k_best``,
@@ -337,14 +462,16 @@ def search_pool(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 0
     t_all = time.perf_counter()
     tables = build_tables(omega, H, plant, pool, phase_margin=phase_margin,
                           alpha_pos=alpha_pos, dtype=dtype, prune=prune, algorithm=algorithm)
+    tables.cache_stability = True
     # float32 screens have a ~1e-5·Ω0 tolerance, so dense pools put many candidates
     # within it; start with a long candidate list instead of rescanning
     k = max(int(k_best), 16 if dtype == "float64" else 1024)
     t_seed = 0.0
-    if algorithm == "bound-first" and prune and pool.n_feedback >= _SEED_MIN_FEEDBACK:
+    if algorithm in _BOUND_ALGORITHMS and prune and pool.n_feedback >= _SEED_MIN_FEEDBACK:
         t_s = time.perf_counter()
         tables.seed_threshold = _seed_threshold(omega, H, plant, pool, k, phase_margin=phase_margin,
-                                                alpha_pos=alpha_pos, dtype=dtype, parallel=parallel)
+                                                alpha_pos=alpha_pos, dtype=dtype, parallel=parallel,
+                                                algorithm=algorithm, freq_order=tables.freq_order)
         t_seed = time.perf_counter() - t_s
     rescans = 0
     while True:
@@ -376,9 +503,11 @@ def search_pool(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 0
         "screen_dtype": dtype, "screen_tolerance": screen_tolerance(tables),
         "algorithm": algorithm if prune else "baseline", "seed_scan_s": t_seed,
         "seed_threshold": float(tables.seed_threshold),
-        "tested_entries": (out.extra["tested_feedback_entries"] if algorithm == "bound-first" and prune
+        "tested_entries": (out.extra["tested_feedback_entries"] if algorithm in _BOUND_ALGORITHMS and prune
                            else out.stable_feedback) * pool.n_lf,
         "group_skipped_feedback_entries": out.extra.get("group_skipped_feedback_entries", 0),
+        "partial_skipped_feedback_entries": out.extra.get("partial_skipped_feedback_entries", 0),
+        "freq_order": [int(x) for x in tables.freq_order],
         "fine_entries": out.extra.get("fine_entries", 0),
         "candidates_within_tolerance": n_within, "screen_k": k, "rescans": rescans, "threads": nb.get_num_threads() if parallel else 1,
     }

@@ -43,7 +43,7 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("algorithm", ["bound-first", "baseline"])
+@pytest.mark.parametrize("algorithm", ["bound-first", "group-bound", "baseline"])
 @pytest.mark.parametrize("kind,plant,lim,true", CASES, ids=[c[0] for c in CASES])
 @pytest.mark.parametrize("dtype,alpha_pos,pm", [("float64", False, 0.0), ("float32", True, 0.2)])
 def test_small_pool_matches_bruteforce_reference(kind, plant, lim, true, dtype, alpha_pos, pm, algorithm):
@@ -194,6 +194,9 @@ def test_bound_first_search_is_the_bruteforce_argmin_on_random_sub_pools(seed):
     assert (res["best"]["entry"], res["best"]["psi_index"]) == (ref["entry"], ref["psi_index"])
     assert res["best"]["cost"] == pytest.approx(ref["cost"], rel=1e-12)
     assert res["algorithm"] == "bound-first"
+    # the partial-frequency bounds did the skipping, on frequencies in their own order
+    assert res["partial_skipped_feedback_entries"] > 0 and res["group_skipped_feedback_entries"] == 0
+    assert sorted(res["freq_order"]) == list(range(OMEGA.size))
 
 
 def test_seeded_threshold_keeps_the_argmin():
@@ -210,3 +213,91 @@ def test_seeded_threshold_keeps_the_argmin():
     assert (bf["best"]["entry"], bf["best"]["psi_index"]) == (base["best"]["entry"], base["best"]["psi_index"])
     assert bf["best"]["cost"] == base["best"]["cost"]
     assert [e["entry"] for e in bf["k_best"]] == [e["entry"] for e in base["k_best"]]
+
+
+def _top_k_reference(ref, k):
+    """The k best entries of the brute force (per-entry minimum over τ_f), best first."""
+    q = ref["Q"].min(axis=1)
+    order = np.lexsort((np.arange(q.size), q))[:k]
+    return order, q[order]
+
+
+@pytest.mark.parametrize("noise,seed", [(0.3, 11), (0.6, 12)])
+def test_partial_bounds_at_the_exact_k_th_best_keep_every_entry_below_it(noise, seed):
+    """Noisy DI data, the threshold seeded with the brute force's exact K-th best entry
+    cost: every partial bound of an entry that beats it lies below it (by up to the
+    rounding the screen tolerance covers), so the scan still returns exactly the
+    brute force's K best entries — none skipped, none changed."""
+    import hoid.ssid.search as S
+
+    plant = double_integrator(5.0)
+    rng = np.random.default_rng(seed)
+    full = CandidatePool.from_steps("DI")
+    sizes = {"K_e": 10, "T_Le": 6, "tau_v": 10, "omega_nms": 6, "zeta_nms": 4, "T_lf": 6, "tau_f": 12}
+    pool = full.subset(**{n: np.sort(rng.choice(len(full.grids[n]), k, replace=False))
+                          for n, k in sizes.items()})
+    H = _noisy(_hcl(plant, "DI", CASES[1][3]), noise, seed)
+    ref = reference_search(OMEGA, H, plant, pool)
+    k = 16
+    top, q_top = _top_k_reference(ref, k)
+    t = S.build_tables(OMEGA, H, plant, pool)
+    t.seed_threshold = float(q_top[-1])               # tight: the exact K-th best
+    out = S.scan_range(t, 0, t.n_combos, k, chunk=53, parallel=False, progress=False)
+    assert out.extra["partial_skipped_feedback_entries"] > 0
+    assert list(out.top_idx) == list(top)
+    np.testing.assert_allclose(out.top_q, q_top, rtol=1e-9)  # screened vs float64 reference
+
+
+def test_frequency_order_changes_only_the_speed():
+    """The bound-first search in the tables' chosen frequency order and in the data's
+    own order: the same k best entries and costs (refined in float64 from the data)."""
+    import hoid.ssid.search as S
+
+    plant = double_integrator(5.0)
+    pool = CandidatePool.from_density("DI", 2)
+    H = _noisy(_hcl(plant, "DI", CASES[1][3]), 0.4, 5)
+    t = S.build_tables(OMEGA, H, plant, pool)
+    assert not np.array_equal(t.freq_order, np.arange(OMEGA.size))   # an order was chosen
+    np.testing.assert_allclose(t.omega, OMEGA[t.freq_order], rtol=0)
+    runs = []
+    for order in (t.freq_order, np.arange(OMEGA.size)):
+        tt = S.build_tables(OMEGA, H, plant, pool, freq_order=order)
+        out = S.scan_range(tt, 0, tt.n_combos, 16, parallel=False, progress=False)
+        best, kbest, _, _ = S.finish(OMEGA, H, plant, pool, tt, out, 16, alpha_pos=False)
+        runs.append([(e["entry"], e["psi_index"], e["cost"]) for e in kbest])
+    assert runs[0] == runs[1]
+    with pytest.raises(ParameterError, match="permutation"):
+        S.build_tables(OMEGA, H, plant, pool, freq_order=np.zeros(OMEGA.size, int))
+
+
+def test_stability_cache_holds_the_stability_of_every_tau_v_it_marks():
+    """The bound-first search keeps, per rational combo it tested, the stability of every
+    τ_v; a second search of the same pool reads it.  Every kept bit equals the Nyquist
+    test of the reference (hoid.ssid.stability.closed_loop_stable), and both searches
+    return the brute-force argmin."""
+    import hoid.ssid.search as S
+    from hoid.ssid.kernel_fused import CACHED
+    from hoid.ssid.pool import FEEDBACK_NAMES
+    from hoid.ssid.stability import closed_loop_stable
+
+    plant = double_integrator(5.0)
+    pool = CandidatePool.from_steps("DI", {"K_e": 9, "T_Le": 5, "tau_v": 7, "omega_nms": 6,
+                                           "zeta_nms": 5, "T_lf": 3, "tau_f": 6})
+    H = _noisy(_hcl(plant, "DI", CASES[1][3]), 0.2, 9)
+    ref = reference_search(OMEGA, H, plant, pool)
+    S._stability_caches.clear()
+    first = search_pool(OMEGA, H, plant, pool, progress=False, parallel=False)
+    (cache,) = S._stability_caches.values()
+    known = cache != 0
+    assert 0 < known.sum() < cache.size
+    second = search_pool(OMEGA, H, plant, pool, progress=False)
+    for res in (first, second):
+        assert (res["best"]["entry"], res["best"]["psi_index"]) == (ref["entry"], ref["psi_index"])
+    # the reference's stability of every feedback entry, as (combo, τ_v)
+    names = FEEDBACK_NAMES["DI"]
+    mesh = np.meshgrid(*[pool.grids[n] for n in names], indexing="ij")
+    stable = closed_loop_stable(plant, "DI", {n: m.ravel() for n, m in zip(names, mesh)})
+    stable = np.moveaxis(stable.reshape(pool.feedback_shape), 2, -1).reshape(-1, len(pool.grids["tau_v"]))
+    bits = (cache[known, None] >> np.arange(len(pool.grids["tau_v"]))) & 1
+    assert np.all(cache[known] & CACHED)
+    np.testing.assert_array_equal(bits.astype(bool), stable[known])
