@@ -24,8 +24,8 @@ touched at all (see docs/ssid.md, "Bound-first search"):
    ``Ω0 − (Σ h_k x_k)²/Σ x_k² = min_α Σ_k (h_k − α x_k)²``; over a subset S of the
    frequencies the same expression, ``Σ_S h_k² − (Σ_S h_k x_k)²/Σ_S x_k²``, is the
    minimum of fewer non-negative terms: it is at most the entry bound, and grows as
-   frequencies are added.  The tables hold the frequencies in an order chosen on a sample
-   of the pool (:func:`hoid.ssid.search.bound_order`); the partial bound over the first
+   frequencies are added (:mod:`hoid.ssid.partial`).  The tables hold the frequencies in an order chosen on a sample
+   of the pool (:func:`hoid.ssid.partial.bound_order`); the partial bound over the first
    :data:`HEAD` of them is tested for all τ_v of a combo at once (contiguous loops over
    τ_v), and the survivors' after each further frequency up to HEAD + 3, then over all
    N_f, which is the entry bound of step 2.  An entry whose partial bound exceeds the
@@ -64,20 +64,15 @@ import numba as nb
 import numpy as np
 
 from hoid.ssid.kernel import merge_topk
+from hoid.ssid.partial import FASTMATH as _FM
+from hoid.ssid.partial import HEAD, _loop_response, _partial_sums, _t_rows
 from hoid.ssid.stability import crossovers, stable_given_crossovers
 
-__all__ = ["fused_chunk", "sample_t", "TV_GROUP", "HEAD"]
+__all__ = ["fused_chunk", "TV_GROUP", "CACHED"]
 
 #: τ_v values per group of the group bound (step 1)
 TV_GROUP = 6
 
-# fastmath: as in hoid.ssid.kernel; the bounds are compared with the threshold plus the
-# screen tolerance δ, which covers any rounding of their sums.
-# The flags leave out "nnan"/"ninf": a bound may be infinite (|R_k| = 1) and must compare
-# as such.  error_model="numpy": a division by zero gives inf or nan instead of raising
-# (no test in the loops, which lets them vectorise); an infinite or nan bound never
-# compares below the threshold, so such an entry is kept, never skipped.
-_FM = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
 #: flag bit of a filled stability-cache word (bits 0 .. n(τ_v) − 1: stable at τ_v)
 CACHED = np.int64(1) << 62
@@ -103,151 +98,6 @@ def _gemm4_cols(W, MM, acc, j0, j1):
             acc[1, j] += u1 * x
             acc[2, j] += u2 * x
             acc[3, j] += u3 * x
-
-
-#: frequencies in the first partial bound (see :func:`_fused_impl`, step 2'): all τ_v of a
-#: combo are bounded over these together, in one loop
-HEAD = 4
-
-
-@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy", inline="always")
-def _loop_response(kind, g, tl_i, w0, z0, omega, cer, cei, Rr, Ri, ra):
-    """R_k = H_ce(jω_k)·H_eq(jω_k)·H_nms(jω_k) (the loop without e^{−jω_kτ_v}) and |R_k|,
-    for ``g`` = K_e·ω_nms² and lead/lag ``tl_i``."""
-    for k in range(omega.size):
-        w = omega[k]
-        dr = w0 * w0 - w * w          # 1/H_nms = (w0² − w²) + j 2ζ w0 w
-        di = 2.0 * z0 * w0 * w
-        if kind == 2:                 # K_e ω²(1 + j T_L ω)
-            nr, ni = g, g * tl_i * w
-        elif kind == 0:               # K_e ω² / (1 + j T_le ω)
-            den = 1.0 + (tl_i * w) ** 2
-            nr, ni = g / den, -g * tl_i * w / den
-        else:
-            nr, ni = g, 0.0
-        xr = cer[k] * nr - cei[k] * ni
-        xi = cer[k] * ni + cei[k] * nr
-        dd = dr * dr + di * di
-        Rr[k] = (xr * dr + xi * di) / dd
-        Ri[k] = (xi * dr - xr * di) / dd
-        ra[k] = math.sqrt(Rr[k] * Rr[k] + Ri[k] * Ri[k])
-
-
-@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy", inline="always")
-def _t_rows(k0, k1, Rr, Ri, ra, habs, erT, eiT, At, Bt):
-    """``At[k, j] = |H_k||T_k|``, ``Bt[k, j] = |T_k|²`` for frequencies ``k0 <= k < k1``
-    and every τ_v (index j), ``|T_k| = |R_k|/|1 + R_k e^{−jω_kτ_v}|``."""
-    for k in range(k0, k1):
-        rr = Rr[k]
-        ri = Ri[k]
-        rk = ra[k]
-        hk = habs[k]
-        for j in range(erT.shape[1]):   # contiguous over τ_v: vectorised
-            Lr = rr * erT[k, j] - ri * eiT[k, j]
-            Li = rr * eiT[k, j] + ri * erT[k, j]
-            sr = 1.0 + Lr
-            tt = rk / math.sqrt(sr * sr + Li * Li)
-            At[k, j] = hk * tt
-            Bt[k, j] = tt * tt
-
-
-@nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy", inline="always")
-def _partial_sums(s1, s2, pabsT, qT, At, Bt, j, k0, k1, need):
-    """``s1 += Σ_k At[k, j]·|P_k|``, ``s2 += Σ_k Bt[k, j]·|P_k|²`` (all T_lf) over
-    ``k0 <= k < k1``, up to 4 frequencies per pass over T_lf (so the sums stay in
-    registers between them); returns how many T_lf fail ``s1² >= need·s2``."""
-    n = s1.size
-    k = k0
-    nfail = 0
-    while k < k1:
-        m = min(4, k1 - k)
-        nfail = 0
-        if m == 4:
-            a0 = At[k, j]
-            a1 = At[k + 1, j]
-            a2 = At[k + 2, j]
-            a3 = At[k + 3, j]
-            b0 = Bt[k, j]
-            b1 = Bt[k + 1, j]
-            b2 = Bt[k + 2, j]
-            b3 = Bt[k + 3, j]
-            for i in range(n):
-                v1 = s1[i] + a0 * pabsT[k, i] + a1 * pabsT[k + 1, i] + a2 * pabsT[k + 2, i] \
-                    + a3 * pabsT[k + 3, i]
-                v2 = s2[i] + b0 * qT[k, i] + b1 * qT[k + 1, i] + b2 * qT[k + 2, i] \
-                    + b3 * qT[k + 3, i]
-                s1[i] = v1
-                s2[i] = v2
-                nfail += v1 * v1 < need * v2
-        elif m == 3:
-            a0 = At[k, j]
-            a1 = At[k + 1, j]
-            a2 = At[k + 2, j]
-            b0 = Bt[k, j]
-            b1 = Bt[k + 1, j]
-            b2 = Bt[k + 2, j]
-            for i in range(n):
-                v1 = s1[i] + a0 * pabsT[k, i] + a1 * pabsT[k + 1, i] + a2 * pabsT[k + 2, i]
-                v2 = s2[i] + b0 * qT[k, i] + b1 * qT[k + 1, i] + b2 * qT[k + 2, i]
-                s1[i] = v1
-                s2[i] = v2
-                nfail += v1 * v1 < need * v2
-        elif m == 2:
-            a0 = At[k, j]
-            a1 = At[k + 1, j]
-            b0 = Bt[k, j]
-            b1 = Bt[k + 1, j]
-            for i in range(n):
-                v1 = s1[i] + a0 * pabsT[k, i] + a1 * pabsT[k + 1, i]
-                v2 = s2[i] + b0 * qT[k, i] + b1 * qT[k + 1, i]
-                s1[i] = v1
-                s2[i] = v2
-                nfail += v1 * v1 < need * v2
-        else:
-            a0 = At[k, j]
-            b0 = Bt[k, j]
-            for i in range(n):
-                v1 = s1[i] + a0 * pabsT[k, i]
-                v2 = s2[i] + b0 * qT[k, i]
-                s1[i] = v1
-                s2[i] = v2
-                nfail += v1 * v1 < need * v2
-        k += m
-    return nfail
-
-
-def _sample_t_impl(kind, ke, tl, tv, wn, zt, omega, cer, cei, habs, erT, eiT, idx, At, Bt):
-    """|H_k||T_k| and |T_k|² (rows of ``At``, ``Bt``, (n, nf)) of the feedback entries
-    ``idx`` (n, 5) = (K_e, T_L, τ_v, ω_nms, ζ_nms) grid indices (for the frequency order)."""
-    nf = omega.size
-    Rr = np.empty(nf)
-    Ri = np.empty(nf)
-    ra = np.empty(nf)
-    a1 = np.empty((nf, erT.shape[1]))
-    b1 = np.empty((nf, erT.shape[1]))
-    for e in range(idx.shape[0]):
-        w0 = wn[idx[e, 3]]
-        _loop_response(kind, ke[idx[e, 0]] * w0 * w0, tl[idx[e, 1]], w0, zt[idx[e, 4]], omega,
-                       cer, cei, Rr, Ri, ra)
-        _t_rows(0, nf, Rr, Ri, ra, habs, erT, eiT, a1, b1)
-        for k in range(nf):
-            At[e, k] = a1[k, idx[e, 2]]
-            Bt[e, k] = b1[k, idx[e, 2]]
-    return 0
-
-
-_sample_t = nb.njit(cache=True, fastmath=_FM, nogil=True, error_model="numpy")(_sample_t_impl)
-
-
-def sample_t(tables, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(|H||T|, |T|²)`` per frequency, (n, nf) each, of feedback entries ``idx`` (n, 5)."""
-    t = tables
-    n = idx.shape[0]
-    At = np.empty((n, t.omega.size))
-    Bt = np.empty((n, t.omega.size))
-    _sample_t(t.kind, t.ke, t.tl, t.tv, t.wn, t.zt, t.omega, t.cer, t.cei, t.habs, t.erT, t.eiT,
-              np.ascontiguousarray(idx, dtype=np.int64), At, Bt)
-    return At, Bt
 
 
 def _fused_impl(c0, c1, kind, r, K_plant, ke, tl, tv, wn, zt, margin, omega, hr, hi, cer, cei,

@@ -17,7 +17,6 @@ larger K.
 
 from __future__ import annotations
 
-import itertools
 import math
 import sys
 import threading
@@ -31,7 +30,8 @@ import numpy as np
 
 from hoid.errors import DataError, ParameterError, check_option
 from hoid.ssid.kernel import cost_chunk, merge_topk, stability_chunk
-from hoid.ssid.kernel_fused import HEAD, fused_chunk, sample_t
+from hoid.ssid.kernel_fused import fused_chunk
+from hoid.ssid.partial import HEAD, bound_order, checkpoints
 from hoid.ssid.pool import CandidatePool
 from hoid.ssid.reference import entry_costs
 from hoid.ssid.stability import KIND_CODE, plant_order
@@ -157,65 +157,7 @@ def build_tables(omega, H, plant, pool: CandidatePool, *, phase_margin: float = 
         qT=np.ascontiguousarray((np.abs(P) ** 2).T), pabsT=np.ascontiguousarray(np.abs(P).T),
         MMc=MMc, sk=sk, sk2=sk2, nodes=nodes, MMt=np.ascontiguousarray(MM.T),
         erT=np.ascontiguousarray(E.real.T), eiT=np.ascontiguousarray(E.imag.T),
-        h2c=np.cumsum(np.abs(H) ** 2), segs=_checkpoints(omega.size), freq_order=freq_order)
-
-
-def _checkpoints(nf: int) -> np.ndarray:
-    """Frequency counts after which the partial bound is tested: HEAD, HEAD + 1, ...,
-    HEAD + 3 and N_f (measured on paper2 DI data: after 4 of the 10 frequencies 85–99 %
-    of the entries a partial bound can skip are skipped, after 7 more than 95 %)."""
-    return np.array(sorted({min(nf, HEAD + i) for i in range(4)} | {nf}), dtype=np.int64)
-
-
-#: entries sampled by :func:`bound_order`, and the share of them whose bound the
-#: threshold it optimises for lets pass (the noisy paper2 DI data end with 1–8 % of
-#: random entries below the final threshold)
-ORDER_SAMPLE = 3000
-ORDER_QUANTILE = 0.02
-
-
-def bound_order(tables: Tables, *, n: int = ORDER_SAMPLE, seed: int = 0) -> np.ndarray:
-    """Frequency order for the partial bounds of the "bound-first" search.
-
-    On a seeded random sample of feedback entries of the pool, the threshold is the
-    :data:`ORDER_QUANTILE` quantile of their entry bounds; the first :data:`HEAD`
-    frequencies are the subset whose partial bound skips most of the sample at that
-    threshold (all subsets for N_f <= 11, else the best pair extended greedily), the next
-    three are added greedily, the rest keep their order.  Only the speed depends on it.
-    """
-    t = tables
-    nf = t.omega.size
-    if nf <= HEAD:
-        return np.arange(nf)
-    rng = np.random.default_rng(seed)
-    idx = np.stack([rng.integers(0, g.size, n) for g in (t.ke, t.tl, t.tv, t.wn, t.zt)], axis=1)
-    a, b = sample_t(t, idx)
-    h2 = t.habs ** 2
-
-    def bound(S):
-        S = list(S)
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            s1, s2 = a[:, S] @ t.pabsT[S], b[:, S] @ t.qT[S]
-            return h2[S].sum() - s1 * s1 / s2          # (n, n_lf); nan where undefined
-
-    full = bound(range(nf))
-    lb = np.where(np.isnan(full), np.inf, full).min(axis=1)
-    lb = lb[np.isfinite(lb)]
-    if lb.size == 0:
-        return np.arange(nf)
-    thr = float(np.quantile(lb, ORDER_QUANTILE))
-
-    def skipped(S):
-        with np.errstate(invalid="ignore"):
-            return int(np.sum(np.all(bound(S) > thr, axis=1)))
-
-    if math.comb(nf, HEAD) <= 330:
-        order = list(max(itertools.combinations(range(nf), HEAD), key=skipped))
-    else:
-        order = list(max(itertools.combinations(range(nf), 2), key=skipped))
-    while len(order) < min(nf, HEAD + 3):
-        order.append(max((k for k in range(nf) if k not in order), key=lambda k: skipped(order + [k])))
-    return np.array(order + [k for k in range(nf) if k not in order], dtype=np.int64)
+        h2c=np.cumsum(np.abs(H) ** 2), segs=checkpoints(omega.size), freq_order=freq_order)
 
 
 #: stride of the coarse τ_f nodes of the bound-first kernel (every 6th value and the
@@ -249,11 +191,12 @@ _stability_lock = threading.Lock()
 
 
 def stability_cache(tables: Tables) -> np.ndarray | None:
-    """The stability results of the pool and plant of ``tables`` kept by this process
-    (int64 per rational combo: bit i: stable at τ_v index i, bit :data:`hoid.ssid.kernel_fused.CACHED`: known;
-    zeros where not yet computed), or None where n(τ_v) > 62.  Stability depends only on
-    the feedback parameters, the plant and the margin, not on the data, so successive
-    searches of one pool (a study's realisations) find most of it computed."""
+    """The stability results of the pool and plant of ``tables`` kept by this process,
+    or None where n(τ_v) > 62: int64 per rational combo, bit i set where the loop is
+    stable at τ_v index i, bit :data:`hoid.ssid.kernel_fused.CACHED` once the word is
+    known, 0 while it is not.  Stability depends only on the feedback parameters, the
+    plant and the margin, not on the data, so successive searches of one pool (a study's
+    realisations) find most of it computed."""
     t = tables
     if t.tv.size > 62:
         return None
