@@ -308,7 +308,12 @@ def test_priority_without_sched_fifo_uses_the_process_priority(monkeypatch):
     with realtime_priority(True) as granted:
         during = psutil.Process().nice()
     after = psutil.Process().nice()
-    if os.geteuid() == 0:
+    # whether this OS user may raise a process's priority at all (root with CAP_SYS_NICE,
+    # or an RLIMIT_NICE that allows it; `make test-loaded` takes both away), asked of a
+    # child process as the session's own request would be
+    allowed = subprocess.run([sys.executable, "-c", "import os; os.nice(-10)"],
+                             capture_output=True).returncode == 0
+    if allowed:
         assert granted == "nice -10" and during == -10
     else:
         assert granted.startswith("normal (priority refused")
