@@ -26,7 +26,8 @@ from urllib.parse import urlparse
 from hoid.errors import HoidError, ParameterError
 
 __all__ = ["LOOPBACK", "local_cluster", "connect", "close", "check_address", "load_security",
-           "check_counts", "add_scheduler_options", "MAX_WORKERS", "MAX_THREADS", "SECURITY_KEYS"]
+           "check_counts", "add_scheduler_options", "worker_environ", "MAX_WORKERS", "MAX_THREADS",
+           "SECURITY_KEYS"]
 
 #: largest worker count of a LocalCluster (a machine's cores, many times over)
 MAX_WORKERS = 1024
@@ -81,6 +82,7 @@ def local_cluster(n_workers: int, *, threads_per_worker: int = 1, processes: boo
         Serve the diagnostic dashboard on a free loopback port (its URL is
         ``cluster.dashboard_link``); off by default.
     """
+    import dask
     from distributed import LocalCluster
 
     check_counts(n_workers, threads_per_worker)
@@ -89,11 +91,33 @@ def local_cluster(n_workers: int, *, threads_per_worker: int = 1, processes: boo
     # (the HTTP servers of scheduler and workers start even without a dashboard: they
     # serve /health and /metrics, so they are given a loopback address too)
     where = {"host": LOOPBACK} if processes else {}
-    return LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
-                        processes=processes, **where,
-                        dashboard_address=f"{LOOPBACK}:0",
-                        worker_dashboard_address=f"{LOOPBACK}:0",
-                        scheduler_kwargs={"dashboard": bool(dashboard)})
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": worker_environ()}):
+        return LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker,
+                            processes=processes, **where,
+                            dashboard_address=f"{LOOPBACK}:0",
+                            worker_dashboard_address=f"{LOOPBACK}:0",
+                            scheduler_kwargs={"dashboard": bool(dashboard)})
+
+
+def worker_environ() -> dict[str, Any]:
+    """Environment the nanny gives each worker process of a :func:`local_cluster`: Dask's
+    (one BLAS/OpenMP thread per worker) without its ``MALLOC_TRIM_THRESHOLD_``.
+
+    Dask fixes glibc's trim threshold at 64 KiB so that long-lived workers hand freed
+    memory back to the OS. Fixing it also turns off glibc's sliding mmap threshold, so
+    every array above 128 KiB is mapped anew and its pages faulted in and zeroed on each
+    allocation: the fits of a study made ≈ 23 000 page faults per task that way, ≈ 12 %
+    of a worker's CPU spent in the kernel (docs/benchmarks.md, "Worker memory
+    allocation"). A study's or batch's workers hold bounded working sets (a few hundred
+    MB), so glibc's default suits them. A ``MALLOC_TRIM_THRESHOLD_`` set in this
+    process's environment still reaches the workers (they inherit it).
+    """
+    import dask
+    import distributed  # noqa: F401 - registers the distributed configuration
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)  # one set in this environment is inherited
+    return env
 
 
 def _is_loopback(host: str) -> bool:
