@@ -8,6 +8,12 @@ step (``os.fsync`` releases the GIL).  A row is read one step after it was publi
 as the control process writes shared memory the writer reads.  The first failed write
 sets ``STOP`` to :data:`~experiment.control_step.STOP_IO`, so the control loop ends the
 run at once; :attr:`JournalWriter.error` keeps it.
+
+A fast-mode run (simulation or replay, no real-time clock) has no step to protect from
+the disk and finishes a minute of steps in well under the thread's 0.1 s poll: its
+writer runs unthreaded and the loop hands it each complete block itself
+(:meth:`JournalWriter.poll`), so a failed write stops the run at that block whatever the
+machine's speed.
 """
 
 from __future__ import annotations
@@ -39,17 +45,21 @@ class JournalWriter:
         (the rows of a shared block, or separate arrays).
     batch : int
         Rows per journal block.
+    threaded : bool
+        Write from a background thread (real time); False: the caller journals with
+        :meth:`poll` (fast mode).
     """
 
     def __init__(self, journal: rf.Journal, state: np.ndarray, fixed: Mapping[str, np.ndarray],
-                 ctrl: Sequence[np.ndarray], batch: int):
+                 ctrl: Sequence[np.ndarray], batch: int, *, threaded: bool = True):
         self.journal, self.state, self.fixed, self.ctrl = journal, state, fixed, ctrl
         self.batch = batch
         self.flushed = 0
         self.error: OSError | rf.JournalWriteError | None = None
         self._stop = threading.Event()
-        self._t = threading.Thread(target=self._work, name="run-journal", daemon=True)
-        self._t.start()
+        self._t = threading.Thread(target=self._work, name="run-journal", daemon=True) if threaded else None
+        if self._t is not None:
+            self._t.start()
 
     def _rows(self, a: int, b: int) -> dict[str, np.ndarray]:
         cols = {c: v[a:b] for c, v in self.fixed.items()}
@@ -71,11 +81,17 @@ class JournalWriter:
         while not self._stop.wait(0.1):
             self._write(int(self.state[K_DONE]) - 1, True)
 
+    def poll(self, n_done: int) -> None:
+        """Journal the complete blocks of the first ``n_done`` rows, in the caller's
+        thread (an unthreaded writer; a failed write sets ``STOP`` as the thread does)."""
+        self._write(n_done, True)
+
     def finish(self, n_done: int) -> None:
         """After the control loop ended: journal the rest and close (not delete); after
         a failed write, release the journal as it is on disk."""
         self._stop.set()
-        self._t.join()
+        if self._t is not None:
+            self._t.join()
         self._write(n_done, False)
         if self.error is None:
             try:

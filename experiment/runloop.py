@@ -364,7 +364,8 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
     clock.start(delay=0.25 if realtime else 0.0)
     state[T0] = clock.t0  # the LSL signal places the steps' t_wall on its clock from it
     writer = JournalWriter(make_journal(clock.t0_unix), state,
-                           {c: cols[c] for c in ("k", "t", "f_t", "f_d")}, ctrl, batch)
+                           {c: cols[c] for c in ("k", "t", "f_t", "f_d")}, ctrl, batch,
+                           threaded=realtime)
     res = LoopResult("complete", None, 0, clock.t0_unix, "normal")
     frames = _InlineFrames(display, cond, ft, n_prev, fs, clock, spin_s, res, on_frame,
                            step) if display is not None else None
@@ -383,6 +384,8 @@ def _inline_loop(spec, cond, ft, fd, n_prev, device, cols, make_journal, batch, 
                 if run_events is not None:
                     run_events.poll()
             x = step(k, t_wall, late)
+            if not realtime and (k + 1) % batch == 0:
+                writer.poll(k + 1)  # fast mode journals in the loop (experiment.journal_writer)
             if on_step is not None:
                 on_step(k)
             if frames is not None:

@@ -156,8 +156,10 @@ def test_full_disk_stops_a_fast_mode_run_too(tmp_path, smoke_spec):
         journal = rf.journal_path(req.path)
         assert out.io_error["path"] == str(journal)
         assert "No space left on device" in out.io_error["error"]
-        # fast mode journals 20 s blocks: the first one does not fit, the run stops there
-        assert out.status == "partial" and out.n_samples < 6000 and journal.exists()
+        # fast mode journals 20 s blocks from the loop itself: the first one (2000 rows)
+        # does not fit, and the run stops right there, on a fast machine as on a slow one
+        assert out.status == "partial" and out.n_samples == 2000 and journal.exists()
+        assert str(journal) in out.reason
     finally:
         subprocess.run(["umount", "-l", str(disk)], capture_output=True)
 
