@@ -19,6 +19,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from hoid.identify.bootstrap import REPLICATES
 from hoid.identify.resampling import ESTIMATORS, FOLD_STARTS
 from hoid.identify.verdict import DEFAULT_THRESHOLDS, Thresholds, Verdict, assess, judge
 
@@ -31,8 +32,9 @@ class FitCheck:
 
     Attributes
     ----------
-    estimator : {"auto", "jackknife", "gauss-newton", "combined"}
-        Which standard errors and intervals are reported (all are computed).  ``auto``:
+    estimator : {"auto", "jackknife", "gauss-newton", "combined", "bootstrap"}
+        Which standard errors and intervals are reported (all but the bootstrap are
+        always computed; the bootstrap only when it is the one reported).  ``auto``:
         per method the estimator whose 95 % intervals reached their coverage on the
         studies' simulated data (:func:`hoid.identify.calibrated.default_estimator`).
     fold_starts : int
@@ -41,12 +43,15 @@ class FitCheck:
         Whether to run the fold fits at all (without them: no jackknife, no validation).
     thresholds : Thresholds
         The verdict's thresholds.
+    replicates : int
+        Replicates of the bootstrap (:data:`hoid.identify.bootstrap.REPLICATES`).
     """
 
     estimator: str = "auto"
     fold_starts: int = FOLD_STARTS
     folds: bool = True
     thresholds: Thresholds = field(default_factory=lambda: DEFAULT_THRESHOLDS)
+    replicates: int = REPLICATES
 
     def __post_init__(self) -> None:
         from hoid.errors import ParameterError, check_option
@@ -54,10 +59,12 @@ class FitCheck:
         check_option("uncertainty estimator", self.estimator, ("auto",) + ESTIMATORS)
         if isinstance(self.fold_starts, bool) or int(self.fold_starts) < 1:
             raise ParameterError(f"fold_starts={self.fold_starts!r} must be an integer >= 1")
+        if isinstance(self.replicates, bool) or int(self.replicates) < 2:
+            raise ParameterError(f"replicates={self.replicates!r} must be an integer >= 2")
 
     def to_dict(self) -> dict[str, Any]:
         return {"estimator": self.estimator, "fold_starts": int(self.fold_starts), "folds": self.folds,
-                **self.thresholds.to_dict()}
+                "replicates": int(self.replicates), **self.thresholds.to_dict()}
 
 
 def check_fit(fit, fd_fit, fd_full, options: Mapping[str, Any], check: FitCheck | None = None):
@@ -72,7 +79,7 @@ def check_fit(fit, fd_fit, fd_full, options: Mapping[str, Any], check: FitCheck 
         return fit
     a = assess(fit.method, fd_fit, fit.result, options, vaf=fit.vaf_forcing, vaf_data=fd_full,
                estimator=check.estimator, folds=check.folds, fold_starts=check.fold_starts,
-               thresholds=check.thresholds)
+               thresholds=check.thresholds, replicates=check.replicates)
     if a.message:
         fit.message = (fit.message + "; " if fit.message else "") + a.message
     fit.result, fit.folds, fit.fold_time, fit.verdict = a.result, a.folds, a.fold_time, a.verdict
@@ -94,10 +101,14 @@ def add_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("fit checks (verdict, intervals, held-out validation)")
     g.add_argument("--uncertainty", choices=["auto", *ESTIMATORS], default="auto",
                    help="estimator of the reported intervals: jackknife over the runs, gauss-newton "
-                        "(curvature), combined, or auto = per method the one whose intervals reached "
+                        "(curvature), combined, bootstrap (refits on data simulated from the fit with "
+                        "the measured remnant), or auto = per method the one whose intervals reached "
                         "their coverage on simulated data (default: %(default)s)")
     g.add_argument("--fold-starts", type=int, default=FOLD_STARTS,
                    help="Nelder-Mead starts of each leave-one-run-out fit (default: %(default)s)")
+    g.add_argument("--replicates", type=int, default=REPLICATES,
+                   help="bootstrap replicates when the bootstrap is the reported estimator "
+                        "(default: %(default)s)")
     g.add_argument("--no-folds", action="store_true",
                    help="skip the leave-one-run-out fits (no jackknife, no validation VAF)")
     g.add_argument("--min-vaf", type=float, default=d.min_vaf,
@@ -112,5 +123,5 @@ def from_args(a: argparse.Namespace) -> FitCheck:
     """The :class:`FitCheck` of parsed command-line options."""
     th = DEFAULT_THRESHOLDS.with_overrides(min_vaf=a.min_vaf, max_validation_drop=a.max_validation_drop,
                                            max_halfwidth_ratio=a.max_halfwidth_ratio)
-    return FitCheck(a.uncertainty, int(a.fold_starts), not a.no_folds, th)
+    return FitCheck(a.uncertainty, int(a.fold_starts), not a.no_folds, th, int(a.replicates))
 

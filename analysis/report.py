@@ -169,7 +169,8 @@ the forcing function's own spectrum (an output-equivalent disturbance without it
 VAF: Paper II Eq. 15 on the run-averaged U at ω<sub>t</sub>∪ω<sub>d</sub> (VAF<sub>all</sub>
 adds the remnant frequencies up to the highest forcing frequency). {mcruer_note()}. Spread: Paper II Eqs. 10–11.
 Parameter cells: estimate and its 95 % interval [low, high] (column "uncertainty": the estimator — jackknife
-over the runs (each run left out once, Student's t quantile), Gauss–Newton curvature, or both combined — and how
+over the runs (each run left out once, Student's t quantile), Gauss–Newton curvature, both combined, or the bootstrap
+(refits on runs simulated from the fit with the measured remnant) — and how
 often its 95 % intervals covered the truth for this method on simulated data; – where none); orange cells: on or within 1 % of a
 bound; red italic cells: unidentified (interval wider than the estimate). VAF<sub>val</sub>: mean VAF of each
 leave-one-run-out fit on the run it did not see, beside VAF<sub>ref</sub>, the all-runs fit on the same single

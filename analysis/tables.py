@@ -21,7 +21,8 @@ Fits carry the identification result's uncertainty and verdict
 ``reasons`` (comma-separated, e.g. ``at_bound:tau_f,unidentified:K_e``); ``se_<name>``
 (standard error of the reported estimator, same unit as the parameter) with the 95 %
 interval ``ci_low_<name>``, ``ci_high_<name>`` (empty where there is none) and
-``uncertainty_method`` (``jackknife`` over the runs or ``gauss-newton``); ``se_gn_<name>``
+``uncertainty_method`` (``jackknife`` over the runs, ``gauss-newton``, ``combined`` or
+``bootstrap``); ``se_gn_<name>``
 (the Gauss–Newton curvature error, kept beside it); ``at_bound``; ``validation_vaf`` (mean
 VAF of each leave-one-run-out fit on the run it did not see, %), ``validation_ref_vaf``
 (the all-runs fit on the same single runs, %), ``n_folds`` and ``best_on_held_out``

@@ -11,7 +11,8 @@ skipped), so several processes can share the work by realisation ranges, e.g. on
 Defaults: paper2 cells of the ``bentinck2020`` protocol (the experiment's forcing and
 output-equivalent disturbance), SI and DI, NR 0.25, 0.5 and 0.75, every Nelder–Mead
 method, realisations 1-40, the methods' own 100 starts (``--starts`` reduces them) and
-the fold fits of :mod:`hoid.identify.resampling`.
+the fold fits of :mod:`hoid.identify.resampling` and the bootstrap refits of
+:mod:`hoid.identify.bootstrap`.
 """
 
 from __future__ import annotations
@@ -57,7 +58,8 @@ def run(args) -> int:
             if path.exists():
                 continue
             t0 = time.perf_counter()
-            rows = measure_realisation(spec, cell, r, methods, fold_starts=args.fold_starts)
+            rows = measure_realisation(spec, cell, r, methods, fold_starts=args.fold_starts,
+                                       replicates=args.replicates)
             tmp = path.with_suffix(".tmp")
             tmp.write_text(json.dumps(rows))
             os.replace(tmp, path)
@@ -108,6 +110,8 @@ def main(argv=None) -> int:
     r.add_argument("--realisations", default="1-40", help="range, e.g. 1-20")
     r.add_argument("--starts", type=int, default=0, help="NM starts (default: the methods' own)")
     r.add_argument("--fold-starts", type=int, default=None, help="starts of a fold fit")
+    r.add_argument("--replicates", type=int, default=None,
+                   help="bootstrap replicates per fit (default: hoid.identify.bootstrap.REPLICATES; 0: none)")
     r.add_argument("--protocol", default="bentinck2020", help="protocol of the cells ('' = reference tables)")
     r.add_argument("--workers", type=int, default=1, help="processes (this script runs one; start "
                    "several with disjoint --realisations)")

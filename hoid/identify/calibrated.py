@@ -2,15 +2,21 @@
 
 The numbers are those of docs/identification.md, "Interval coverage" (made with
 ``scripts/interval_coverage.py``: paper2 cells of the bentinck2020 protocol, SI and DI,
-NR 0.25, 0.5 and 0.75, parameters not at a bound).  :func:`default_estimator` picks per
-method:
+NR 0.25, 0.5 and 0.75, parameters not at a bound).  The Gauss–Newton, jackknife and
+combined errors come with every fit (the curvature is free, the fold fits are run for
+the held-out validation anyway); the bootstrap costs :data:`hoid.identify.bootstrap.REPLICATES`
+more refits.  :func:`default_estimator` picks per method:
 
-1. among the estimators whose measured coverage lies in the target 90–98 %, the one
-   closest to the nominal 95 %;
-2. else the least conservative of those above 98 % (wider than needed, still honest);
-3. else the one with the highest coverage, and :func:`calibrated` is False: the
+1. among the free estimators whose measured coverage lies in the target 90–98 %, the
+   one closest to the nominal 95 %;
+2. else the bootstrap, when its coverage lies in the target;
+3. else the least conservative of the free ones above 98 % (wider than needed, still
+   honest);
+4. else the free one with the highest coverage, and :func:`calibrated` is False: the
    verdict then calls every fit of that method ``doubtful`` with ``uncalibrated_interval``
-   (its intervals are narrower than they look, so its parameters are not shown as sure).
+   (its intervals are narrower than they look, so its parameters are not shown as sure;
+   no estimator, the bootstrap included, reached the target for such a method, so
+   the extra refits would not make its fits usable).
 
 Methods that were not measured (SSID: its candidate-pool search makes the Monte-Carlo
 run too long for the table) default to the jackknife, and :func:`calibrated` is None.
@@ -20,20 +26,29 @@ from __future__ import annotations
 
 from typing import Mapping
 
-__all__ = ["MEASURED", "TARGET", "coverage", "default_estimator", "calibrated"]
+__all__ = ["MEASURED", "TARGET", "FREE", "coverage", "default_estimator", "calibrated"]
 
 #: Target coverage of a nominal 95 % interval.
 TARGET = (0.90, 0.98)
+#: The estimators every fit has without extra refits.
+FREE = ("gauss-newton", "jackknife", "combined")
 
 #: method -> estimator -> (intervals covering the truth, intervals counted)
 MEASURED: Mapping[str, Mapping[str, tuple[int, int]]] = {
-    "CLDF_t": {"gauss-newton": (1454, 1599), "jackknife": (1399, 1599), "combined": (1589, 1599)},
-    "CLDF_td": {"gauss-newton": (1212, 1273), "jackknife": (1181, 1273), "combined": (1272, 1273)},
-    "OLDF": {"gauss-newton": (860, 1375), "jackknife": (658, 1375), "combined": (1152, 1375)},
-    "U1_t": {"gauss-newton": (1137, 1520), "jackknife": (981, 1520), "combined": (1389, 1520)},
-    "U2_td": {"gauss-newton": (1543, 1764), "jackknife": (1619, 1764), "combined": (1744, 1764)},
-    "U1_n": {"gauss-newton": (585, 1529), "jackknife": (564, 1529), "combined": (971, 1529)},
-    "U2_n": {"gauss-newton": (796, 1653), "jackknife": (1202, 1653), "combined": (1504, 1653)},
+    "CLDF_t": {"gauss-newton": (1454, 1599), "jackknife": (1399, 1599), "combined": (1589, 1599),
+               "bootstrap": (1509, 1599)},
+    "CLDF_td": {"gauss-newton": (1212, 1273), "jackknife": (1181, 1273), "combined": (1272, 1273),
+                "bootstrap": (1216, 1273)},
+    "OLDF": {"gauss-newton": (860, 1375), "jackknife": (658, 1375), "combined": (1152, 1375),
+             "bootstrap": (782, 1375)},
+    "U1_t": {"gauss-newton": (1137, 1520), "jackknife": (981, 1520), "combined": (1389, 1520),
+             "bootstrap": (1151, 1520)},
+    "U2_td": {"gauss-newton": (1543, 1764), "jackknife": (1619, 1764), "combined": (1744, 1764),
+              "bootstrap": (1672, 1764)},
+    "U1_n": {"gauss-newton": (585, 1529), "jackknife": (564, 1529), "combined": (971, 1529),
+             "bootstrap": (1077, 1529)},
+    "U2_n": {"gauss-newton": (796, 1653), "jackknife": (1202, 1653), "combined": (1504, 1653),
+             "bootstrap": (1318, 1653)},
 }
 
 
@@ -45,17 +60,20 @@ def coverage(method: str, estimator: str) -> float | None:
 
 def default_estimator(method: str) -> str:
     """The estimator reported by default for ``method`` (module docstring)."""
-    table = {e: coverage(method, e) for e in MEASURED.get(method, {})}
+    table = {e: c for e in MEASURED.get(method, {}) if (c := coverage(method, e)) is not None}
     if not table:
         return "jackknife"
     lo, hi = TARGET
-    inside = [e for e, c in table.items() if lo <= c <= hi]
+    free = {e: c for e, c in table.items() if e in FREE}
+    inside = [e for e, c in free.items() if lo <= c <= hi]
     if inside:
-        return min(inside, key=lambda e: abs(table[e] - 0.95))
-    above = [e for e, c in table.items() if c > hi]
+        return min(inside, key=lambda e: abs(free[e] - 0.95))
+    if "bootstrap" in table and lo <= table["bootstrap"] <= hi:
+        return "bootstrap"
+    above = [e for e, c in free.items() if c > hi]
     if above:
-        return min(above, key=lambda e: table[e])
-    return max(table, key=lambda e: table[e])
+        return min(above, key=lambda e: free[e])
+    return max(free, key=lambda e: free[e])
 
 
 def calibrated(method: str, estimator: str) -> bool | None:

@@ -3,7 +3,9 @@
 One *realisation* of a study cell (:func:`hoid.studies.work.simulate_realisation`: one
 simulated run per target realisation with remnant, phase-corrected average) is fitted
 by each method; the leave-one-run-out refits (:mod:`hoid.identify.resampling`) give the
-jackknife interval, the all-runs fit its Gauss–Newton interval.  For every parameter of
+jackknife interval, the all-runs fit its Gauss–Newton interval, both together the
+combined one, and the parametric bootstrap (:mod:`hoid.identify.bootstrap`: refits on
+data simulated from the fit with the measured remnant) its own.  For every parameter of
 every fit that is not at a bound, an interval *covers* when it contains the cell's
 true value.  :func:`summarise` counts them per method × estimator.
 
@@ -31,10 +33,14 @@ __all__ = ["measure_realisation", "summarise", "binomial_floor", "clopper_pearso
 
 
 def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
-                        fold_starts: int | None = None) -> list[dict[str, Any]]:
+                        fold_starts: int | None = None,
+                        replicates: int | None = None) -> list[dict[str, Any]]:
     """Fit ``methods`` on one realisation of ``cell`` and return one row per
-    (method, parameter): truth, estimate, both standard errors and quantiles, whether
-    each interval covers, and the fit's VAF, validation VAF and reference VAF."""
+    (method, parameter): truth, estimate, every estimator's standard error and quantile,
+    whether each interval covers, and the fit's VAF, validation VAF and reference VAF.
+    ``replicates``: bootstrap replicates (default
+    :data:`hoid.identify.bootstrap.REPLICATES`; 0 skips the bootstrap)."""
+    from hoid.identify.bootstrap import REPLICATES, bootstrap_fits, bootstrap_stderr, supports
     from hoid.identify.registry import get_method
     from hoid.identify.resampling import (FOLD_STARTS, leave_one_out_fits, quantile,
                                           jackknife_stderr)
@@ -64,6 +70,14 @@ def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
         jk = jackknife_stderr(folds)
         gn = dict(res.stderr) if res.uncertainty_method == "gauss-newton" else {}
         q_jk, q_gn = quantile("jackknife", folds.n - 1), quantile("gauss-newton", None)
+        comb = {k: float(np.hypot(gn[k], jk[k])) for k in jk if k in gn}
+        n_boot = REPLICATES if replicates is None else int(replicates)
+        boot = (bootstrap_fits(name, data, res, opts, replicates=n_boot, fold_starts=fold_starts,
+                               seed=derive_seed(spec.seed, cell.id, realisation, "boot:" + name))
+                if n_boot >= 2 and supports(m) else None)
+        bs = bootstrap_stderr(boot) if boot is not None else {}
+        q_bs = quantile("bootstrap", boot.n) if boot is not None else float("nan")
+        t_boot = time.perf_counter() - t0 - t_fit - t_folds
         lims = {k: tuple(v) for k, v in (res.extra.get("bounds") or {}).items()}
         flagged = set(at_bound(dict(res.params), lims)) if lims else set(res.at_bound)
         from hoid.frequency.umethod import vaf_of
@@ -82,8 +96,10 @@ def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
                    "n_runs": int(data.n_runs), "n_folds": folds.n,
                    "vaf": vaf, "validation_vaf": folds.validation, "reference_vaf": folds.reference,
                    "converged": bool(res.converged), "fit_s": t_fit, "folds_s": t_folds,
+                   "bootstrap_s": t_boot, "replicates": boot.n if boot is not None else 0,
                    "starts": int(res.extra.get("starts", 0) or 0), "fold_starts": fold_starts}
-            for tag, se, q in (("gauss-newton", gn, q_gn), ("jackknife", jk, q_jk)):
+            for tag, se, q in (("gauss-newton", gn, q_gn), ("jackknife", jk, q_jk),
+                               ("combined", comb, q_jk), ("bootstrap", bs, q_bs)):
                 s = float(se.get(p, np.nan))
                 row[f"se_{tag}"] = s
                 row[f"q_{tag}"] = q
@@ -120,7 +136,9 @@ def summarise(rows) -> "Any":
     use = df[~df["at_bound"].astype(bool)]
     out = []
     for (method,), g in use.groupby(["method"], sort=False):
-        for est in ("gauss-newton", "jackknife"):
+        for est in ("gauss-newton", "jackknife", "combined", "bootstrap"):
+            if f"se_{est}" not in g:
+                continue
             have = g[np.isfinite(g[f"se_{est}"]) | (g[f"se_{est}"] == np.inf)]
             n, k = int(len(have)), int(have[f"covered_{est}"].sum())
             lo, hi = clopper_pearson(k, n) if n else (np.nan, np.nan)

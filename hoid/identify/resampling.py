@@ -44,8 +44,9 @@ FOLD_STARTS = 5
 #: Nominal coverage of the reported intervals.
 LEVEL = 0.95
 #: The uncertainty estimators: from the data's own scatter over runs, from the curvature
-#: of the cost, or both together (see :func:`with_uncertainty`).
-ESTIMATORS: tuple[str, ...] = ("jackknife", "gauss-newton", "combined")
+#: of the cost, both together (see :func:`with_uncertainty`), or from refits on data
+#: simulated from the fit with the measured remnant (:mod:`hoid.identify.bootstrap`).
+ESTIMATORS: tuple[str, ...] = ("jackknife", "gauss-newton", "combined", "bootstrap")
 
 
 def min_runs() -> int:
@@ -274,12 +275,12 @@ def grid_variance(low: float, high: float, n: int) -> float:
 
 def quantile(estimator: str, dof: int | None, level: float = LEVEL) -> float:
     """Two-sided quantile of an interval: Student's t with ``dof`` degrees of freedom
-    for the jackknife (n − 1), the normal one for the curvature estimate (its residual
-    degrees of freedom are in the hundreds)."""
+    for the jackknife (n − 1) and the bootstrap (B replicates), the normal one for the
+    curvature estimate (its residual degrees of freedom are in the hundreds)."""
     from scipy import stats
 
     p = 0.5 + level / 2
-    if estimator in ("jackknife", "combined"):
+    if estimator in ("jackknife", "combined", "bootstrap"):
         return float(stats.t.ppf(p, max(int(dof or 1), 1)))
     return float(stats.norm.ppf(p))
 
@@ -296,7 +297,7 @@ def intervals(params: Mapping[str, float], stderr: Mapping[str, float], q: float
 
 
 def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife",
-                     level: float = LEVEL):
+                     level: float = LEVEL, boot=None):
     """``result`` with ``stderr`` from ``estimator`` and every estimator kept in ``extra``.
 
     ``"combined"`` is ``√(se_gn² + se_jk²)`` with the jackknife's t quantile: the run
@@ -305,6 +306,10 @@ def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife
     variance includes such misfit but assumes white residuals; their sum is the
     conservative choice for the methods whose intervals under-cover with either alone
     (docs/identification.md, "Interval coverage").
+
+    ``"bootstrap"`` is the root-mean-square distance of the refits ``boot``
+    (:class:`hoid.identify.bootstrap.Replicates`) from the estimate, with the t quantile
+    of B degrees of freedom.
 
     ``extra["stderr_by"]`` maps each estimator to its standard errors, ``extra["interval"]``
     holds the reported ``level`` interval per parameter and ``extra["interval_quantile"]``
@@ -325,9 +330,14 @@ def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife
         if k in jk and int(g[2]) > 1:
             jk[k] = float(np.sqrt(jk[k] ** 2 + grid_variance(float(g[0]), float(g[1]), int(g[2]))))
     comb = {k: float(np.hypot(gn[k], jk[k])) for k in jk if k in gn} if jk and gn else {}
-    extra["stderr_by"] = {"gauss-newton": gn, "jackknife": jk, "combined": comb}
+    from hoid.identify.bootstrap import bootstrap_stderr
+
+    bs = bootstrap_stderr(boot) if boot is not None else {}
+    extra["stderr_by"] = {"gauss-newton": gn, "jackknife": jk, "combined": comb, "bootstrap": bs}
     se = extra["stderr_by"][estimator]
-    q = quantile(estimator, (folds.n - 1) if folds is not None else None, level)
+    dof = boot.n if estimator == "bootstrap" and boot is not None else (
+        (folds.n - 1) if folds is not None else None)
+    q = quantile(estimator, dof, level)
     extra["interval_quantile"] = q if se else float("nan")
     extra["interval_level"] = level
     # a parameter on a bound has no interval: there the estimate and its spread say more
@@ -336,6 +346,8 @@ def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife
                          if k not in result.at_bound}
     if folds is not None:
         extra["folds"] = folds.to_dict()
+    if boot is not None:
+        extra["bootstrap"] = boot.to_dict()
     return dataclasses.replace(result, stderr=dict(se), uncertainty_method=estimator if se else "",
                                extra=extra)
 

@@ -1,6 +1,6 @@
 """How sure a fit is: parameters at their bounds and per-parameter standard errors.
 
-Two sources of a standard error, named in ``IdentificationResult.uncertainty_method``:
+The sources of a standard error, named in ``IdentificationResult.uncertainty_method``:
 
 ``"gauss-newton"``
     The local curvature of the least-squares cost at the optimum.  With the weighted
@@ -19,6 +19,10 @@ Two sources of a standard error, named in ``IdentificationResult.uncertainty_met
     once per left-out run), alone or together with the curvature: the leave-one-run-out
     fits live in :mod:`hoid.identify.resampling`, which also gives the held-out
     validation VAF from the same fits.
+``"bootstrap"``
+    From refits on data simulated from the fit with the measured remnant
+    (:mod:`hoid.identify.bootstrap`): the method's own error, bias included, were the
+    operator the fitted model.
 
 A parameter is *at a bound* when its estimate lies on, or within 1 % of the range from,
 a bound of the search space: the estimate then says more about the bound than about the

@@ -234,7 +234,8 @@ class Assessment:
 
 def assess(method: str, data, result, options: Mapping[str, Any] | None = None, *, vaf: float,
            vaf_data=None, estimator: str = "auto", folds: bool = True, fold_starts: int | None = None,
-           thresholds: Thresholds = DEFAULT_THRESHOLDS, error: str = "") -> Assessment:
+           thresholds: Thresholds = DEFAULT_THRESHOLDS, error: str = "",
+           replicates: int | None = None) -> Assessment:
     """The interval and verdict of one fit of ``method`` on ``data``.
 
     With ``folds`` (and per-run data of at least
@@ -243,7 +244,9 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
     jackknife and the validation VAF); the reported standard errors are those of
     ``estimator`` (``"auto"``: :func:`hoid.identify.calibrated.default_estimator`), and
     :func:`judge` gives the verdict, with whether that estimator reached its coverage
-    (:func:`hoid.identify.calibrated.calibrated`).
+    (:func:`hoid.identify.calibrated.calibrated`).  When that estimator is
+    ``"bootstrap"``, the fit is also refitted on ``replicates`` data sets simulated from
+    it (:func:`hoid.identify.bootstrap.bootstrap_fits`; Nelder–Mead methods only).
 
     Parameters
     ----------
@@ -260,9 +263,15 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
     vaf_data : FrequencyData, optional
         Data whose single runs the folds are scored on (default ``data``).
     fold_starts : int, optional
-        Starts of an NM fold fit (default :data:`hoid.identify.resampling.FOLD_STARTS`).
+        Starts of an NM fold fit (default :data:`hoid.identify.resampling.FOLD_STARTS`);
+        a bootstrap refit starts the same way.
+    replicates : int, optional
+        Bootstrap replicates (default :data:`hoid.identify.bootstrap.REPLICATES`).
     """
     import time
+
+    from hoid.identify.bootstrap import REPLICATES, bootstrap_fits, supports
+    from hoid.identify.registry import get_method
 
     from hoid.identify.calibrated import calibrated, default_estimator
     from hoid.identify.resampling import FOLD_STARTS, leave_one_out_fits, min_runs, with_uncertainty
@@ -279,9 +288,17 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
                                     fold_starts=FOLD_STARTS if fold_starts is None else int(fold_starts))
         except Exception as exc:  # noqa: BLE001 - the fit stays, without folds
             message = f"fold fits failed: {exc}"
-    fold_time = time.perf_counter() - t0
     est = default_estimator(method) if estimator == "auto" else estimator
-    res = with_uncertainty(result, fo, estimator=est)
+    boot = None
+    if est == "bootstrap" and per_run is not None and data.n_runs >= 2 and supports(get_method(method)):
+        try:
+            boot = bootstrap_fits(method, data, result, options or {},
+                                  replicates=REPLICATES if replicates is None else int(replicates),
+                                  fold_starts=fold_starts)
+        except Exception as exc:  # noqa: BLE001 - the fit stays, without a bootstrap interval
+            message = (message + "; " if message else "") + f"bootstrap failed: {exc}"
+    fold_time = time.perf_counter() - t0
+    res = with_uncertainty(result, fo, estimator=est, boot=boot)
     val, ref = (fo.validation, fo.reference) if fo is not None else (float("nan"), float("nan"))
     v = judge(res, vaf=vaf, validation_vaf=val, reference_vaf=ref, thresholds=thresholds,
               interval_calibrated=calibrated(method, est))

@@ -122,3 +122,29 @@ def test_reports_show_the_marks_and_leave_doubtful_fits_out(cohort, tmp_path):
         log = render(html_path, png, height=3000)
         assert not [ln for ln in log.splitlines() if re.search(r"Uncaught|net::ERR_|Failed to load", ln)]
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 50_000
+
+
+@pytest.mark.slow
+def test_subject_analysis_reports_bootstrap_intervals_when_asked(tmp_path):
+    # the researcher asks for the bootstrap on the command line: every fit's interval is
+    # then θ̂ ± t(B)·se_b from B refits on runs simulated from that fit
+    from scipy import stats
+
+    cond = (SimCondition("SI-ftfd", single_integrator(1.5), True, 0.3, PAPER2_THETA["SI"]),)
+    write_simulated_subject(tmp_path / "S02", "S02", conditions=cond, n_runs=3, seed=8)
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "analysis", "subject", str(tmp_path / "S02"), "--out", str(out),
+                           "--methods", "U2_td", "--uncertainty", "bootstrap", "--replicates", "5",
+                           "--fold-starts", "2"],
+                          capture_output=True, text=True, timeout=600, env=dict(os.environ, SDL_VIDEODRIVER="dummy"))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    f = pd.read_csv(out / "S02" / "fits.csv")
+    assert list(f["uncertainty_method"]) == ["bootstrap"]
+    q = stats.t.ppf(0.975, 5)
+    for p in ("K_e", "tau_v", "K_f"):
+        half = (f[f"ci_high_{p}"] - f[f"ci_low_{p}"]) / 2
+        assert np.allclose(half, q * f[f"se_{p}"], rtol=1e-9), p
+        assert (f[f"se_{p}"] > 0).all()
+    bad = subprocess.run([sys.executable, "-m", "analysis", "subject", str(tmp_path / "S02"), "--out", str(out),
+                          "--replicates", "1"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "replicates=1 must be an integer >= 2" in bad.stderr

@@ -28,6 +28,24 @@ def test_default_estimators_follow_the_measured_table():
     assert default_estimator("SSID") == "jackknife" and calibrated("SSID", "jackknife") is None
 
 
+def test_default_estimator_prefers_free_estimators_in_the_target(monkeypatch):
+    import hoid.identify.calibrated as cal
+
+    table = {
+        # a free estimator in the target wins over a bootstrap nearer 95 %
+        "A": {"gauss-newton": (91, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (95, 100)},
+        # none free in the target: the bootstrap, when it is
+        "B": {"gauss-newton": (85, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (94, 100)},
+        # nothing in the target: the least conservative free one above it
+        "C": {"gauss-newton": (85, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (89, 100)},
+        # everything below: the highest free one, not calibrated
+        "D": {"gauss-newton": (60, 100), "jackknife": (50, 100), "combined": (80, 100), "bootstrap": (85, 100)},
+    }
+    monkeypatch.setattr(cal, "MEASURED", table)
+    assert [cal.default_estimator(m) for m in "ABCD"] == ["gauss-newton", "bootstrap", "combined", "combined"]
+    assert cal.calibrated("D", "combined") is False and cal.calibrated("B", "bootstrap") is True
+
+
 @pytest.mark.slow
 def test_u2td_default_intervals_cover_the_truth():
     # A fresh sample (study seed 7, not the seed of the documented table): U2_td on 5
@@ -45,8 +63,10 @@ def test_u2td_default_intervals_cover_the_truth():
     table = summarise(pd.DataFrame(rows))
     est = default_estimator("U2_td")
     assert calibrated("U2_td", est)
-    row = table[(table["method"] == "U2_td") & (table["estimator"] == est)].iloc[0]
-    n, k = int(row["intervals"]), int(row["covering"])
-    assert n >= 50, n          # 10 fits × 7 parameters, a few at a bound
-    assert k >= binomial_floor(n, TARGET[0]), (k, n, binomial_floor(n, TARGET[0]))
+    # the default, and the bootstrap (calibrated for U2_td too, docs/identification.md)
+    for e in sorted({est, "bootstrap"}):
+        row = table[(table["method"] == "U2_td") & (table["estimator"] == e)].iloc[0]
+        n, k = int(row["intervals"]), int(row["covering"])
+        assert n >= 50, (e, n)          # 10 fits × 7 parameters, a few at a bound
+        assert k >= binomial_floor(n, TARGET[0]), (e, k, n, binomial_floor(n, TARGET[0]))
     assert np.isfinite(pd.DataFrame(rows)["validation_vaf"]).all()
