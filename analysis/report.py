@@ -315,7 +315,7 @@ def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
             cls = (" class='bound' title='on or within 1 % of a bound'" if n in bound else
                    " class='unid' title='unidentified: interval wider than the estimate'" if n in unid else "")
             cells.append(f"<td{cls}>{txt}</td>")
-        cells.append(f"<td class='l'>{_uncertainty_cell(r['method'], r.get('uncertainty_method'))}</td>")
+        cells.append(f"<td class='l'>{_uncertainty_cell(r)}</td>")
         for c in ("vaf", "validation_vaf", "validation_ref_vaf", "vaf_all", "fit_t_omega_c", "fit_t_phase_margin",
                   "fit_d_omega_c", "fit_d_phase_margin", "wall_time"):
             cells.append(f"<td>{fmt(r.get(c, np.nan)) if r['status'] == 'ok' else '–'}</td>")
@@ -329,13 +329,17 @@ def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
     return ("<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>" + "".join(rows) + "</table>")
 
 
-def _uncertainty_cell(method: str, estimator: Any) -> str:
-    """The estimator and its measured coverage for this method (hoid.identify.calibrated)."""
+def _uncertainty_cell(r: Mapping[str, Any]) -> str:
+    """The estimator of a fits-table row and its measured coverage for this method (and
+    OLDF reading: ``interval_coverage``, hoid.identify.calibrated)."""
     from hoid.identify.calibrated import coverage
 
+    estimator = r.get("uncertainty_method")
     if not isinstance(estimator, str) or not estimator:
         return "–"
-    c = coverage(str(method), estimator)
+    c = r.get("interval_coverage")
+    if c is None or not np.isfinite(float(c)):
+        c = coverage(str(r.get("calibration_key") or r["method"]), estimator)
     note = f"{100 * c:.0f} % measured" if c is not None else "coverage not measured"
     warn = " class='bad'" if c is not None and c < 0.90 else ""
     return f"{html.escape(estimator)}<br><small{warn}>{note}</small>"

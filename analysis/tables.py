@@ -22,7 +22,10 @@ Fits carry the identification result's uncertainty and verdict
 (standard error of the reported estimator, same unit as the parameter) with the 95 %
 interval ``ci_low_<name>``, ``ci_high_<name>`` (empty where there is none) and
 ``uncertainty_method`` (``jackknife`` over the runs, ``gauss-newton``, ``combined`` or
-``bootstrap``); ``se_gn_<name>``
+``bootstrap``); ``interval_coverage`` (how often that estimator's 95 % intervals covered
+the truth on simulated data, for this method and, for OLDF, its reading
+``calibration_key`` such as ``OLDF+polar+raw``: :mod:`hoid.identify.calibrated`);
+``se_gn_<name>``
 (the Gauss–Newton curvature error, kept beside it); ``at_bound``; ``validation_vaf`` (mean
 VAF of each leave-one-run-out fit on the run it did not see, %), ``validation_ref_vaf``
 (the all-runs fit on the same single runs, %), ``n_folds`` and ``best_on_held_out``
@@ -103,6 +106,9 @@ def subject_tables(res: "SubjectResult") -> dict[str, pd.DataFrame]:
                     r[f"se_gn_{k}"] = float(gn.get(k, np.nan))
                 r["at_bound"] = ",".join(f.result.at_bound)
                 r["uncertainty_method"] = f.result.uncertainty_method
+                cal = (f.result.extra or {}).get("calibration") or {}
+                r["calibration_key"] = cal.get("key", "")
+                r["interval_coverage"] = float(cal["coverage"]) if cal.get("coverage") is not None else np.nan
             for tag, m in (("t", f.margins_t), ("d", f.margins_d)):
                 r[f"fit_{tag}_omega_c"] = m.omega_c if m else np.nan
                 r[f"fit_{tag}_phase_margin"] = m.phase_margin if m else np.nan

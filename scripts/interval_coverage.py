@@ -38,7 +38,8 @@ def _spec(args):
     return build_study("paper2", plants=args.plants.split(","),
                        noise_ratios=[float(v) for v in args.noise_ratios.split(",")],
                        methods=args.methods.split(","), nm_options=nm,
-                       realisations=max(_range(args.realisations)), protocol=args.protocol or None)
+                       realisations=max(_range(args.realisations)), protocol=args.protocol or None,
+                       interpolation=args.interpolation, normalise=not args.raw_interpolation)
 
 
 def run(args) -> int:
@@ -112,6 +113,11 @@ def main(argv=None) -> int:
     r.add_argument("--fold-starts", type=int, default=None, help="starts of a fold fit")
     r.add_argument("--replicates", type=int, default=None,
                    help="bootstrap replicates per fit (default: hoid.identify.bootstrap.REPLICATES; 0: none)")
+    r.add_argument("--interpolation", default="linear", choices=["linear", "polar"],
+                   help="OLDF's interpolation of the other forcing set's coefficients")
+    r.add_argument("--raw-interpolation", action="store_true",
+                   help="OLDF on the raw coefficients (preliminary report Eqs. 2.1-2.4) instead of "
+                        "the forcing-normalised ones")
     r.add_argument("--protocol", default="bentinck2020", help="protocol of the cells ('' = reference tables)")
     r.add_argument("--workers", type=int, default=1, help="processes (this script runs one; start "
                    "several with disjoint --realisations)")

@@ -18,15 +18,20 @@ more refits.  :func:`default_estimator` picks per method:
    no estimator, the bootstrap included, reached the target for such a method, so
    the extra refits would not make its fits usable).
 
+OLDF is measured in each of its readings of the multi-loop FC describing functions
+(:func:`variant`: linear or polar interpolation, normalised or raw coefficients): its
+error is that interpolation, so each reading covers differently, and a fit is judged by
+its own reading's coverage.
+
 Methods that were not measured (SSID: its candidate-pool search makes the Monte-Carlo
 run too long for the table) default to the jackknife, and :func:`calibrated` is None.
 """
 
 from __future__ import annotations
 
-from typing import Mapping
+from typing import Any, Mapping
 
-__all__ = ["MEASURED", "TARGET", "FREE", "coverage", "default_estimator", "calibrated"]
+__all__ = ["MEASURED", "TARGET", "FREE", "variant", "coverage", "default_estimator", "calibrated"]
 
 #: Target coverage of a nominal 95 % interval.
 TARGET = (0.90, 0.98)
@@ -49,11 +54,33 @@ MEASURED: Mapping[str, Mapping[str, tuple[int, int]]] = {
              "bootstrap": (1077, 1529)},
     "U2_n": {"gauss-newton": (796, 1653), "jackknife": (1202, 1653), "combined": (1504, 1653),
              "bootstrap": (1318, 1653)},
+    # OLDF's other readings of the multi-loop FC method (:func:`variant`)
+    "OLDF+polar": {"gauss-newton": (927, 1473), "jackknife": (804, 1473), "combined": (1142, 1473)},
+    "OLDF+raw": {"gauss-newton": (954, 1381), "jackknife": (613, 1381), "combined": (1196, 1381)},
+    "OLDF+polar+raw": {"gauss-newton": (1110, 1468), "jackknife": (889, 1468), "combined": (1396, 1468)},
 }
 
 
+def variant(method: str, extra: Mapping[str, Any] | None = None) -> str:
+    """The key of a fit in :data:`MEASURED`: the method's name, and for OLDF its reading
+    of the multi-loop FC describing functions where it is not the default (``extra``:
+    the fit's ``IdentificationResult.extra`` or options, with ``interpolation`` and
+    ``normalise``), e.g. ``"OLDF+polar+raw"`` for polar interpolation of the raw
+    coefficients.  Its intervals cover differently in each reading (the interpolation
+    error is OLDF's bias), so each is measured on its own."""
+    if method != "OLDF" or not extra:
+        return method
+    key = method
+    if extra.get("interpolation", "linear") == "polar":
+        key += "+polar"
+    if extra.get("normalise", True) is False:
+        key += "+raw"
+    return key
+
+
 def coverage(method: str, estimator: str) -> float | None:
-    """Measured coverage (fraction) of ``method``'s ``estimator`` intervals, None if not measured."""
+    """Measured coverage (fraction) of ``method``'s ``estimator`` intervals, None if not
+    measured (``method``: a name or a :func:`variant` key)."""
     k_n = MEASURED.get(method, {}).get(estimator)
     return None if not k_n or not k_n[1] else k_n[0] / k_n[1]
 

@@ -271,9 +271,8 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
     import time
 
     from hoid.identify.bootstrap import REPLICATES, bootstrap_fits, supports
+    from hoid.identify.calibrated import calibrated, coverage, default_estimator, variant
     from hoid.identify.registry import get_method
-
-    from hoid.identify.calibrated import calibrated, default_estimator
     from hoid.identify.resampling import FOLD_STARTS, leave_one_out_fits, min_runs, with_uncertainty
 
     if result is None:
@@ -288,7 +287,8 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
                                     fold_starts=FOLD_STARTS if fold_starts is None else int(fold_starts))
         except Exception as exc:  # noqa: BLE001 - the fit stays, without folds
             message = f"fold fits failed: {exc}"
-    est = default_estimator(method) if estimator == "auto" else estimator
+    key = variant(method, result.extra)  # OLDF's readings are calibrated one by one
+    est = default_estimator(key) if estimator == "auto" else estimator
     boot = None
     if est == "bootstrap" and per_run is not None and data.n_runs >= 2 and supports(get_method(method)):
         try:
@@ -299,7 +299,9 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
             message = (message + "; " if message else "") + f"bootstrap failed: {exc}"
     fold_time = time.perf_counter() - t0
     res = with_uncertainty(result, fo, estimator=est, boot=boot)
+    res = replace(res, extra={**res.extra, "calibration": {
+        "key": key, "estimator": est, "coverage": coverage(key, est)}})
     val, ref = (fo.validation, fo.reference) if fo is not None else (float("nan"), float("nan"))
     v = judge(res, vaf=vaf, validation_vaf=val, reference_vaf=ref, thresholds=thresholds,
-              interval_calibrated=calibrated(method, est))
+              interval_calibrated=calibrated(key, est))
     return Assessment(res, v, fo, est, val, ref, fold_time, message)

@@ -230,7 +230,9 @@ def verdict_row(spec: StudySpec, task: Task, method, data, res, opts) -> dict[st
     empty: no interval), ``interval_quantile`` the quantile of its 95 % intervals
     ``p̂ ± q·se``; ``vaf_forcing`` the VAF at ω_t ∪ ω_d the verdict judges,
     ``validation_vaf`` and ``reference_vaf`` the held-out VAFs of the fold fits
-    (:attr:`StudySpec.fold_fits`), ``fold_time`` their seconds.
+    (:attr:`StudySpec.fold_fits`), ``fold_time`` their seconds; ``calibration_key`` the
+    method (and OLDF reading) whose measured coverage judged the interval
+    (:func:`hoid.identify.calibrated.variant`).
     """
     from hoid.frequency.umethod import vaf_of
     from hoid.identify.verdict import assess
@@ -245,7 +247,8 @@ def verdict_row(spec: StudySpec, task: Task, method, data, res, opts) -> dict[st
     out.update(at_bound=",".join(r.at_bound), uncertainty_method=r.uncertainty_method,
                interval_quantile=q, vaf_forcing=vaf_f, validation_vaf=float(a.validation_vaf),
                reference_vaf=float(a.reference_vaf), n_folds=int(a.folds.n) if a.folds is not None else 0,
-               fold_time=float(a.fold_time), verdict=a.verdict.verdict, reasons=a.verdict.reason_text)
+               fold_time=float(a.fold_time), verdict=a.verdict.verdict, reasons=a.verdict.reason_text,
+               calibration_key=((r.extra or {}).get("calibration") or {}).get("key", ""))
     if a.message:
         out["fold_message"] = a.message[:200]
     return out

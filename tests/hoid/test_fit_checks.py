@@ -167,3 +167,29 @@ def test_ssid_intervals_come_from_the_runs_and_include_the_grid_step(noisy_si):
     for k, (lo, hi, n) in res.extra["pool"]["grids"].items():
         if n > 1:   # never finer than the grid: at least the rounding error of one step
             assert out.stderr[k] >= np.sqrt(grid_variance(lo, hi, n)) * (1 - 1e-12)
+
+
+def test_oldf_intervals_are_judged_by_the_coverage_of_their_own_reading(noisy_si):
+    # OLDF's interval coverage depends on how the multi-loop FC DFs are read: only polar
+    # interpolation of the raw coefficients reached the target (docs/identification.md)
+    from hoid.frequency.umethod import vaf_of
+    from hoid.identify import get_method
+    from hoid.identify.calibrated import calibrated, coverage, default_estimator, variant
+    from hoid.identify.verdict import assess
+
+    assert variant("OLDF", {"interpolation": "linear", "normalise": True}) == "OLDF"
+    assert variant("OLDF", {"interpolation": "polar", "normalise": False}) == "OLDF+polar+raw"
+    assert variant("U2_td", {"interpolation": "polar", "normalise": False}) == "U2_td"
+    assert calibrated("OLDF+polar+raw", default_estimator("OLDF+polar+raw"))
+    assert not calibrated("OLDF", default_estimator("OLDF"))
+    data, model, _ = noisy_si
+    seen = {}
+    for opts in ({"starts": 6, "seed": 1}, {"starts": 6, "seed": 1, "interpolation": "polar", "normalise": False}):
+        res = get_method("OLDF")(data, **opts)
+        vaf = float(vaf_of(data, model, res.vector(model.names), frequencies="forcing"))
+        a = assess("OLDF", data, res, opts, vaf=vaf, fold_starts=2)
+        cal = a.result.extra["calibration"]
+        assert cal["coverage"] == coverage(cal["key"], a.estimator)
+        seen[cal["key"]] = a.verdict.reasons
+    assert "uncalibrated_interval" in seen["OLDF"]
+    assert "uncalibrated_interval" not in seen["OLDF+polar+raw"]
