@@ -339,7 +339,7 @@ def _uncertainty_cell(r: Mapping[str, Any]) -> str:
         return "–"
     c = r.get("interval_coverage")
     if c is None or not np.isfinite(float(c)):
-        c = coverage(str(r.get("calibration_key") or r["method"]), estimator)
+        c = coverage(str(r.get("calibration_key") or r["method"]), estimator, r.get("plant_kind"))
     note = f"{100 * c:.0f} % measured" if c is not None else "coverage not measured"
     warn = " class='bad'" if c is not None and c < 0.90 else ""
     return f"{html.escape(estimator)}<br><small{warn}>{note}</small>"

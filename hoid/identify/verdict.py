@@ -242,7 +242,8 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
     :func:`hoid.identify.resampling.min_runs` runs) the method is refitted once per
     left-out run (:func:`hoid.identify.resampling.leave_one_out_fits`, which gives the
     jackknife and the validation VAF); the reported standard errors are those of
-    ``estimator`` (``"auto"``: :func:`hoid.identify.calibrated.default_estimator`), and
+    ``estimator`` (``"auto"``: :func:`hoid.identify.calibrated.default_estimator` for
+    the method, its OLDF reading and the data's plant), and
     :func:`judge` gives the verdict, with whether that estimator reached its coverage
     (:func:`hoid.identify.calibrated.calibrated`).  When that estimator is
     ``"bootstrap"``, the fit is also refitted on ``replicates`` data sets simulated from
@@ -288,7 +289,8 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
         except Exception as exc:  # noqa: BLE001 - the fit stays, without folds
             message = f"fold fits failed: {exc}"
     key = variant(method, result.extra)  # OLDF's readings are calibrated one by one
-    est = default_estimator(key) if estimator == "auto" else estimator
+    plant = getattr(getattr(data, "plant", None), "kind", None)  # and each plant on its own
+    est = default_estimator(key, plant) if estimator == "auto" else estimator
     boot = None
     if est == "bootstrap" and per_run is not None and data.n_runs >= 2 and supports(get_method(method)):
         try:
@@ -300,8 +302,8 @@ def assess(method: str, data, result, options: Mapping[str, Any] | None = None, 
     fold_time = time.perf_counter() - t0
     res = with_uncertainty(result, fo, estimator=est, boot=boot)
     res = replace(res, extra={**res.extra, "calibration": {
-        "key": key, "estimator": est, "coverage": coverage(key, est)}})
+        "key": key, "plant": plant, "estimator": est, "coverage": coverage(key, est, plant)}})
     val, ref = (fo.validation, fo.reference) if fo is not None else (float("nan"), float("nan"))
     v = judge(res, vaf=vaf, validation_vaf=val, reference_vaf=ref, thresholds=thresholds,
-              interval_calibrated=calibrated(key, est))
+              interval_calibrated=calibrated(key, est, plant))
     return Assessment(res, v, fo, est, val, ref, fold_time, message)

@@ -177,7 +177,7 @@ def trust_table(results: pd.DataFrame, methods: Sequence[str] | None = None) -> 
             keys = h["calibration_key"].dropna() if "calibration_key" in h else pd.Series(dtype=str)
             keys = keys[keys != ""]
             name = keys.iloc[0] if len(keys) else (h["method_name"].iloc[0] if "method_name" in h else m)
-            ref = [f"{100 * c:.0f} %" for e in ests if (c := reference_coverage(name, e)) is not None]
+            ref = [f"{100 * c:.0f} %" for e in ests if (c := reference_coverage(name, e, plant)) is not None]
             lines.append(f"| {plant} | {m} | {len(h)} | {_share(good_share(h))} | {reason_shares(h)} "
                          f"| {n} | {shown} | {', '.join(ests) or 'none'} | {', '.join(ref) or 'not measured'} |")
     return "\n".join(lines)

@@ -56,7 +56,7 @@ def test_fits_csv_carries_verdict_reasons_validation_and_intervals(cohort):
         assert (f["n_folds"] == 4).all()
         # the estimator shown is the method's default: the one whose intervals reached their
         # coverage on simulated data (hoid.identify.calibrated)
-        assert list(f["uncertainty_method"]) == [default_estimator(m) for m in f["method"]]
+        assert list(f["uncertainty_method"]) == [default_estimator(m, "SI") for m in f["method"]]
         # validation VAF: a percentage, below the all-runs fit's VAF on the same runs on average
         assert f["validation_vaf"].between(0, 100).all()
         assert (f["validation_vaf"] < f["validation_ref_vaf"]).all()

@@ -180,8 +180,9 @@ def test_oldf_intervals_are_judged_by_the_coverage_of_their_own_reading(noisy_si
     assert variant("OLDF", {"interpolation": "linear", "normalise": True}) == "OLDF"
     assert variant("OLDF", {"interpolation": "polar", "normalise": False}) == "OLDF+polar+raw"
     assert variant("U2_td", {"interpolation": "polar", "normalise": False}) == "U2_td"
-    assert calibrated("OLDF+polar+raw", default_estimator("OLDF+polar+raw"))
-    assert not calibrated("OLDF", default_estimator("OLDF"))
+    for plant in ("SI", "DI"):
+        assert calibrated("OLDF+polar+raw", default_estimator("OLDF+polar+raw", plant), plant)
+        assert not calibrated("OLDF", default_estimator("OLDF", plant), plant)
     data, model, _ = noisy_si
     seen = {}
     for opts in ({"starts": 6, "seed": 1}, {"starts": 6, "seed": 1, "interpolation": "polar", "normalise": False}):
@@ -189,7 +190,7 @@ def test_oldf_intervals_are_judged_by_the_coverage_of_their_own_reading(noisy_si
         vaf = float(vaf_of(data, model, res.vector(model.names), frequencies="forcing"))
         a = assess("OLDF", data, res, opts, vaf=vaf, fold_starts=2)
         cal = a.result.extra["calibration"]
-        assert cal["coverage"] == coverage(cal["key"], a.estimator)
+        assert cal["plant"] == "SI" and cal["coverage"] == coverage(cal["key"], a.estimator, "SI")
         seen[cal["key"]] = a.verdict.reasons
     assert "uncalibrated_interval" in seen["OLDF"]
     assert "uncalibrated_interval" not in seen["OLDF+polar+raw"]

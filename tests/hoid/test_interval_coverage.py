@@ -8,7 +8,7 @@ import pytest
 from scipy import stats
 
 from hoid.identify.calibrated import TARGET, calibrated, default_estimator
-from hoid.identify.calibration import binomial_floor, clopper_pearson, measure_realisation, summarise
+from hoid.identify.calibration import binomial_floor, clopper_pearson, measure_realisation
 
 
 def test_binomial_floor_is_the_lower_quantile():
@@ -21,11 +21,18 @@ def test_binomial_floor_is_the_lower_quantile():
 
 
 def test_default_estimators_follow_the_measured_table():
+    from hoid.identify.calibrated import MEASURED, coverage
+
     for m in ("U2_td", "CLDF_td", "OLDF", "U1_n"):
-        e = default_estimator(m)
-        ok = calibrated(m, e)
-        assert ok is not None
+        for plant in ("SI", "DI", None):
+            assert calibrated(m, default_estimator(m, plant), plant) is not None
     assert default_estimator("SSID") == "jackknife" and calibrated("SSID", "jackknife") is None
+    # the pooled coverage is the two plants' counts together; a plant not measured gets it
+    k = sum(MEASURED["U2_td"][p]["jackknife"][0] for p in ("SI", "DI"))
+    n = sum(MEASURED["U2_td"][p]["jackknife"][1] for p in ("SI", "DI"))
+    assert coverage("U2_td", "jackknife") == coverage("U2_td", "jackknife", "tf") == k / n
+    # the per-plant row decides: U1_n's combined intervals cover with SI, not with DI
+    assert calibrated("U1_n", "combined", "SI") and not calibrated("U1_n", "combined", "DI")
 
 
 def test_default_estimator_prefers_free_estimators_in_the_target(monkeypatch):
@@ -33,17 +40,17 @@ def test_default_estimator_prefers_free_estimators_in_the_target(monkeypatch):
 
     table = {
         # a free estimator in the target wins over a bootstrap nearer 95 %
-        "A": {"gauss-newton": (91, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (95, 100)},
-        # none free in the target: the bootstrap, when it is
-        "B": {"gauss-newton": (85, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (94, 100)},
-        # nothing in the target: the least conservative free one above it
-        "C": {"gauss-newton": (85, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (89, 100)},
+        "A": {"SI": {"gauss-newton": (91, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (95, 100)}},
+        # none free in the target: the least conservative free one above it
+        "B": {"SI": {"gauss-newton": (85, 100), "jackknife": (80, 100), "combined": (99, 100), "bootstrap": (94, 100)}},
+        # nothing free reaches it: the bootstrap, when it does
+        "C": {"SI": {"gauss-newton": (85, 100), "jackknife": (80, 100), "combined": (89, 100), "bootstrap": (94, 100)}},
         # everything below: the highest free one, not calibrated
-        "D": {"gauss-newton": (60, 100), "jackknife": (50, 100), "combined": (80, 100), "bootstrap": (85, 100)},
+        "D": {"SI": {"gauss-newton": (60, 100), "jackknife": (50, 100), "combined": (80, 100), "bootstrap": (85, 100)}},
     }
     monkeypatch.setattr(cal, "MEASURED", table)
-    assert [cal.default_estimator(m) for m in "ABCD"] == ["gauss-newton", "bootstrap", "combined", "combined"]
-    assert cal.calibrated("D", "combined") is False and cal.calibrated("B", "bootstrap") is True
+    assert [cal.default_estimator(m, "SI") for m in "ABCD"] == ["gauss-newton", "combined", "bootstrap", "combined"]
+    assert cal.calibrated("D", "combined", "SI") is False and cal.calibrated("C", "bootstrap", "SI") is True
 
 
 @pytest.mark.slow
@@ -58,15 +65,19 @@ def test_u2td_default_intervals_cover_the_truth():
 
     spec = build_study("paper2", plants=["SI", "DI"], noise_ratios=[0.5], methods=["U2_td"],
                        nm_options={"starts": 20}, realisations=5, protocol="bentinck2020", seed=7)
-    rows = [row for cell in spec.cells for r in range(1, 6)
-            for row in measure_realisation(spec, cell, r, ["U2_td"])]
-    table = summarise(pd.DataFrame(rows))
-    est = default_estimator("U2_td")
-    assert calibrated("U2_td", est)
-    # the default, and the bootstrap (calibrated for U2_td too, docs/identification.md)
-    for e in sorted({est, "bootstrap"}):
-        row = table[(table["method"] == "U2_td") & (table["estimator"] == e)].iloc[0]
-        n, k = int(row["intervals"]), int(row["covering"])
-        assert n >= 50, (e, n)          # 10 fits × 7 parameters, a few at a bound
-        assert k >= binomial_floor(n, TARGET[0]), (e, k, n, binomial_floor(n, TARGET[0]))
-    assert np.isfinite(pd.DataFrame(rows)["validation_vaf"]).all()
+    df = pd.DataFrame([row for cell in spec.cells for r in range(1, 6)
+                       for row in measure_realisation(spec, cell, r, ["U2_td"])])
+    use = df[~df["at_bound"].astype(bool)]
+    # each fit's shown interval: its plant's default estimator; and the bootstrap
+    # (calibrated for U2_td on both plants, docs/identification.md)
+    est = [default_estimator("U2_td", p) for p in use["plant"]]
+    se = np.array([r[f"se_{e}"] for e, (_, r) in zip(est, use.iterrows())], float)
+    has = ~np.isnan(se)                    # an interval was given (an infinite one covers)
+    shown = np.array([bool(r[f"covered_{e}"]) for e, (_, r) in zip(est, use.iterrows())])[has]
+    for p in ("SI", "DI"):
+        assert calibrated("U2_td", default_estimator("U2_td", p), p)
+    for what, covered in (("default", shown), ("bootstrap", use["covered_bootstrap"].to_numpy(bool))):
+        n, k = len(covered), int(covered.sum())
+        assert n >= 50, (what, n)          # 10 fits × 7 parameters, a few at a bound
+        assert k >= binomial_floor(n, TARGET[0]), (what, k, n, binomial_floor(n, TARGET[0]))
+    assert np.isfinite(df["validation_vaf"]).all()

@@ -179,7 +179,7 @@ def test_measured_coverage_and_good_share_by_hand():
     assert reason_shares(u) == "at_bound 50 %, low_vaf 50 %"
     t = trust_table(df)
     assert "| SI | U2_td | 2 | 50 % | at_bound 50 %, low_vaf 50 % | 5 | 60 % | gauss-newton, jackknife " \
-           "| 87 %, 92 % |" in t  # docs/identification.md: U2_td 1543/1764 Gauss-Newton, 1619/1764 jackknife
+           "| 95 %, 94 % |" in t  # docs/identification.md, SI: U2_td 764/807 Gauss-Newton, 760/807 jackknife
     # a fit without an interval is never given one
     assert "| SI | SSID | 1 | 0 % | at_bound 100 %, no_interval 100 % | 0 | no interval (no fold fits) " \
            "| none | not measured |" in t

@@ -53,13 +53,14 @@ def test_every_fit_row_carries_a_verdict_and_its_reasons(local_rows):
         assert rows[m]["status"] == "ok"
         _consistent(rows[m])
     # the Nelder-Mead fits got one fold fit per run; each reports its method's default
-    # estimator with that estimator's quantile (t with n - 1 = 2 dof; normal)
+    # estimator for the SI plant with that estimator's quantile (normal; t with n - 1 = 2 dof)
     u2, cl = rows["U2_td"], rows["CLDF_t"]
     assert u2["n_folds"] == 3 and cl["n_folds"] == 3
-    assert u2["uncertainty_method"] == default_estimator("U2_td") == "jackknife"
-    assert u2["interval_quantile"] == pytest.approx(stats.t.ppf(0.975, 2), rel=1e-12)
-    assert cl["uncertainty_method"] == default_estimator("CLDF_t") == "gauss-newton"
-    assert cl["interval_quantile"] == pytest.approx(stats.norm.ppf(0.975), rel=1e-12)
+    assert u2["uncertainty_method"] == default_estimator("U2_td", "SI") == "gauss-newton"
+    assert u2["interval_quantile"] == pytest.approx(stats.norm.ppf(0.975), rel=1e-12)
+    assert cl["uncertainty_method"] == default_estimator("CLDF_t", "SI") == "jackknife"
+    assert cl["interval_quantile"] == pytest.approx(stats.t.ppf(0.975, 2), rel=1e-12)
+    assert u2["calibration_key"] == "U2_td" and cl["calibration_key"] == "CLDF_t"
     assert np.isfinite(u2["validation_vaf"]) and np.isfinite(u2["reference_vaf"])
     assert all(np.isfinite(u2[f"se_{p}"]) for p in ("K_e", "tau_v", "omega_nms"))
     # SSID's folds repeat the pool search: not run by default, so it has no interval
@@ -69,20 +70,22 @@ def test_every_fit_row_carries_a_verdict_and_its_reasons(local_rows):
 
 
 def test_jackknife_of_a_study_row_by_hand(local_rows):
-    # the row's se is the jackknife of the fold estimates: sqrt((n-1)/n sum (x_i - mean)^2)
+    # CLDF_t's SI row reports the jackknife of the fold estimates:
+    # sqrt((n-1)/n sum (x_i - mean)^2)
     from hoid.identify.registry import get_method
     from hoid.identify.resampling import leave_one_out_fits
     from hoid.studies.work import simulate_realisation
 
     spec, rows = local_rows
-    (t,) = [t for t in spec.tasks() if t.variant.label == "U2_td"]
-    data = simulate_realisation(spec, t.cell, t.realisation, "td", t.data_seed)
+    (t,) = [t for t in spec.tasks() if t.variant.label == "CLDF_t"]
+    data = simulate_realisation(spec, t.cell, t.realisation, t.data_key[2], t.data_seed)
     opts = dict(t.variant.options, seed=t.seed)
-    res = get_method("U2_td")(data, **opts)
-    folds = leave_one_out_fits("U2_td", data, res, opts)
+    res = get_method("CLDF_t")(data, **opts)
+    folds = leave_one_out_fits("CLDF_t", data, res, opts)
     k = list(folds.names).index("K_e")
     x = folds.estimates[:, k]
-    assert rows["U2_td"]["se_K_e"] == pytest.approx(np.sqrt(2 / 3 * np.sum((x - x.mean()) ** 2)), rel=1e-12)
+    assert rows["CLDF_t"]["uncertainty_method"] == "jackknife"
+    assert rows["CLDF_t"]["se_K_e"] == pytest.approx(np.sqrt(2 / 3 * np.sum((x - x.mean()) ** 2)), rel=1e-12)
 
 
 def test_fold_fit_settings_change_the_intervals():
@@ -91,10 +94,11 @@ def test_fold_fit_settings_change_the_intervals():
     assert "no_interval" not in every["SSID"]["reasons"]
     _consistent(every["SSID"])
     _, none = _rows(fold_fits="none")
-    assert none["U2_td"]["n_folds"] == 0 and "no_interval" in none["U2_td"]["reasons"]
-    assert np.isnan(none["U2_td"]["validation_vaf"])
-    # a Gauss-Newton default needs no folds
-    assert none["CLDF_t"]["uncertainty_method"] == "gauss-newton"
+    # CLDF_t's SI default is the jackknife: without folds it has no interval
+    assert none["CLDF_t"]["n_folds"] == 0 and "no_interval" in none["CLDF_t"]["reasons"]
+    assert np.isnan(none["CLDF_t"]["validation_vaf"])
+    # U2_td's SI default is the curvature error, which needs no folds
+    assert none["U2_td"]["uncertainty_method"] == "gauss-newton"
 
 
 # ----------------------------------------------------------------------------- reuse
@@ -169,4 +173,5 @@ def test_study_result_tables_use_the_verdicts(local_rows):
     assert "no interval (no fold fits)" in ss and "no_interval 100 %" in ss and "| 0 % |" in ss
     u2 = next(line for line in t.splitlines() if "| U2_td |" in line)
     share = "100 %" if rows["U2_td"]["verdict"] == "good" else "0 %"
-    assert f"| SI | U2_td | 1 | {share} |" in u2 and "| jackknife | 92 % |" in u2
+    # the reference coverage is the SI plant's (docs/identification.md: 764/807 Gauss-Newton)
+    assert f"| SI | U2_td | 1 | {share} |" in u2 and "| gauss-newton | 95 % |" in u2
