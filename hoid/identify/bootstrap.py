@@ -49,8 +49,7 @@ import numpy as np
 
 from hoid.errors import DataError
 
-__all__ = ["REPLICATES", "Replicates", "remnant_power", "replicate", "bootstrap_fits",
-           "bootstrap_stderr", "supports"]
+__all__ = ["REPLICATES", "Replicates", "remnant_power", "replicate", "bootstrap_fits", "supports"]
 
 #: Replicates of a bootstrap: 40 puts the t quantile of the interval within 3 % of the
 #: normal one and the root-mean-square within ± 22 % (95 %) of its limit.
@@ -87,6 +86,15 @@ class Replicates:
     def n(self) -> int:
         """Replicates whose refit succeeded."""
         return int(np.sum(np.all(np.isfinite(self.estimates), axis=1)))
+
+    def stderr(self) -> dict[str, float]:
+        """Root-mean-square distance of the refits from the fitted values, per parameter
+        (module docstring); empty with fewer than 2 successful replicates."""
+        ok = np.all(np.isfinite(self.estimates), axis=1)
+        if int(ok.sum()) < 2:
+            return {}
+        d = self.estimates[ok] - self.centre[None, :]
+        return {k: float(v) for k, v in zip(self.names, np.sqrt(np.mean(d * d, axis=0)))}
 
     def to_dict(self) -> dict[str, Any]:
         ok = np.all(np.isfinite(self.estimates), axis=1)
@@ -211,13 +219,3 @@ def bootstrap_fits(method: str, data, result, options: Mapping[str, Any] | None 
         est[b] = [float(r.params.get(k, np.nan)) for k in names]
     return Replicates(method, names, centre, est, tuple(errors),
                       {"replicates": int(replicates), "starts": fs, "seed": int(seed)})
-
-
-def bootstrap_stderr(rep: Replicates) -> dict[str, float]:
-    """Root-mean-square distance of the refits from the fitted values, per parameter
-    (module docstring); empty with fewer than 2 successful replicates."""
-    ok = np.all(np.isfinite(rep.estimates), axis=1)
-    if int(ok.sum()) < 2:
-        return {}
-    d = rep.estimates[ok] - rep.centre[None, :]
-    return {k: float(v) for k, v in zip(rep.names, np.sqrt(np.mean(d * d, axis=0)))}

@@ -40,7 +40,7 @@ def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
     whether each interval covers, and the fit's VAF, validation VAF and reference VAF.
     ``replicates``: bootstrap replicates (default
     :data:`hoid.identify.bootstrap.REPLICATES`; 0 skips the bootstrap)."""
-    from hoid.identify.bootstrap import REPLICATES, bootstrap_fits, bootstrap_stderr, supports
+    from hoid.identify.bootstrap import REPLICATES, bootstrap_fits, supports
     from hoid.identify.registry import get_method
     from hoid.identify.resampling import (FOLD_STARTS, leave_one_out_fits, quantile,
                                           jackknife_stderr)
@@ -75,7 +75,7 @@ def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
         boot = (bootstrap_fits(name, data, res, opts, replicates=n_boot, fold_starts=fold_starts,
                                seed=derive_seed(spec.seed, cell.id, realisation, "boot:" + name))
                 if n_boot >= 2 and supports(m) else None)
-        bs = bootstrap_stderr(boot) if boot is not None else {}
+        bs = boot.stderr() if boot is not None else {}
         q_bs = quantile("bootstrap", boot.n) if boot is not None else float("nan")
         t_boot = time.perf_counter() - t0 - t_fit - t_folds
         lims = {k: tuple(v) for k, v in (res.extra.get("bounds") or {}).items()}

@@ -330,9 +330,7 @@ def with_uncertainty(result, folds: Folds | None, *, estimator: str = "jackknife
         if k in jk and int(g[2]) > 1:
             jk[k] = float(np.sqrt(jk[k] ** 2 + grid_variance(float(g[0]), float(g[1]), int(g[2]))))
     comb = {k: float(np.hypot(gn[k], jk[k])) for k in jk if k in gn} if jk and gn else {}
-    from hoid.identify.bootstrap import bootstrap_stderr
-
-    bs = bootstrap_stderr(boot) if boot is not None else {}
+    bs = boot.stderr() if boot is not None else {}
     extra["stderr_by"] = {"gauss-newton": gn, "jackknife": jk, "combined": comb, "bootstrap": bs}
     se = extra["stderr_by"][estimator]
     dof = boot.n if estimator == "bootstrap" and boot is not None else (

@@ -6,8 +6,7 @@ import pytest
 from scipy import stats
 
 from hoid.errors import DataError, ParameterError
-from hoid.identify.bootstrap import (Replicates, bootstrap_fits, bootstrap_stderr, remnant_power,
-                                     replicate)
+from hoid.identify.bootstrap import Replicates, bootstrap_fits, remnant_power, replicate
 from hoid.identify.resampling import with_uncertainty
 
 
@@ -82,9 +81,9 @@ def test_bootstrap_stderr_holds_bias_and_scatter():
     # refits 0.1 above the fit on average with sd 0.2 (population): RMS = √(0.1² + 0.2²)
     est = np.array([[1.3], [0.9], [1.3], [0.9]])
     rep = Replicates("U2_td", ("K_e",), np.array([1.0]), est, ("",) * 4)
-    assert bootstrap_stderr(rep)["K_e"] == pytest.approx(np.hypot(0.1, 0.2))
+    assert rep.stderr()["K_e"] == pytest.approx(np.hypot(0.1, 0.2))
     failed = Replicates("U2_td", ("K_e",), np.array([1.0]), np.array([[1.1], [np.nan]]), ("", "boom"))
-    assert failed.n == 1 and bootstrap_stderr(failed) == {}
+    assert failed.n == 1 and failed.stderr() == {}
 
 
 def test_bootstrap_interval_of_a_fit(si):
@@ -100,7 +99,7 @@ def test_bootstrap_interval_of_a_fit(si):
     out = with_uncertainty(res, None, estimator="bootstrap", boot=rep)
     assert out.uncertainty_method == "bootstrap"
     assert out.extra["interval_quantile"] == pytest.approx(stats.t.ppf(0.975, 6))
-    se = bootstrap_stderr(rep)
+    se = rep.stderr()
     for k in res.params:
         if k in res.at_bound:
             assert k not in out.extra["interval"]
