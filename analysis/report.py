@@ -331,15 +331,12 @@ def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
 
 def _uncertainty_cell(r: Mapping[str, Any]) -> str:
     """The estimator of a fits-table row and its measured coverage for this method (and
-    OLDF reading: ``interval_coverage``, hoid.identify.calibrated)."""
-    from hoid.identify.calibrated import coverage
-
+    OLDF reading and plant: ``interval_coverage``, hoid.identify.calibrated)."""
     estimator = r.get("uncertainty_method")
     if not isinstance(estimator, str) or not estimator:
         return "–"
     c = r.get("interval_coverage")
-    if c is None or not np.isfinite(float(c)):
-        c = coverage(str(r.get("calibration_key") or r["method"]), estimator, r.get("plant_kind"))
+    c = None if c is None or not np.isfinite(float(c)) else float(c)
     note = f"{100 * c:.0f} % measured" if c is not None else "coverage not measured"
     warn = " class='bad'" if c is not None and c < 0.90 else ""
     return f"{html.escape(estimator)}<br><small{warn}>{note}</small>"

@@ -42,13 +42,16 @@ def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
     :data:`hoid.identify.bootstrap.REPLICATES`; 0 skips the bootstrap)."""
     from hoid.identify.bootstrap import REPLICATES, bootstrap_fits, supports
     from hoid.identify.registry import get_method
-    from hoid.identify.resampling import (FOLD_STARTS, leave_one_out_fits, quantile,
-                                          jackknife_stderr)
+    from hoid.errors import ParameterError
+    from hoid.identify.resampling import FOLD_STARTS, leave_one_out_fits, quantile, with_uncertainty
     from hoid.identify.uncertainty import at_bound
     from hoid.studies.spec import derive_seed
     from hoid.studies.work import simulate_realisation
 
     fold_starts = FOLD_STARTS if fold_starts is None else int(fold_starts)
+    n_boot = REPLICATES if replicates is None else int(replicates)
+    if n_boot == 1 or n_boot < 0:
+        raise ParameterError(f"replicates={replicates!r}: 0 (no bootstrap) or an integer >= 2")
     variants = {v.method: v for v in spec.variants}
     data_by_kind: dict[str, Any] = {}
     rows: list[dict[str, Any]] = []
@@ -67,17 +70,15 @@ def measure_realisation(spec, cell, realisation: int, methods: Sequence[str], *,
         t_fit = time.perf_counter() - t0
         folds = leave_one_out_fits(name, data, res, opts, fold_starts=fold_starts)
         t_folds = time.perf_counter() - t0 - t_fit
-        jk = jackknife_stderr(folds)
-        gn = dict(res.stderr) if res.uncertainty_method == "gauss-newton" else {}
-        q_jk, q_gn = quantile("jackknife", folds.n - 1), quantile("gauss-newton", None)
-        comb = {k: float(np.hypot(gn[k], jk[k])) for k in jk if k in gn}
-        n_boot = REPLICATES if replicates is None else int(replicates)
         boot = (bootstrap_fits(name, data, res, opts, replicates=n_boot, fold_starts=fold_starts,
                                seed=derive_seed(spec.seed, cell.id, realisation, "boot:" + name))
-                if n_boot >= 2 and supports(m) else None)
-        bs = boot.stderr() if boot is not None else {}
-        q_bs = quantile("bootstrap", boot.n) if boot is not None else float("nan")
+                if n_boot and supports(m) else None)
         t_boot = time.perf_counter() - t0 - t_fit - t_folds
+        # every estimator as the analysis computes it (hoid.identify.resampling.with_uncertainty)
+        by = with_uncertainty(res, folds, boot=boot).extra["stderr_by"]
+        gn, jk, comb, bs = by["gauss-newton"], by["jackknife"], by["combined"], by["bootstrap"]
+        q_jk, q_gn = quantile("jackknife", folds.n - 1), quantile("gauss-newton", None)
+        q_bs = quantile("bootstrap", boot.n) if boot is not None else float("nan")
         lims = {k: tuple(v) for k, v in (res.extra.get("bounds") or {}).items()}
         flagged = set(at_bound(dict(res.params), lims)) if lims else set(res.at_bound)
         from hoid.frequency.umethod import vaf_of

@@ -81,3 +81,12 @@ def test_u2td_default_intervals_cover_the_truth():
         assert n >= 50, (what, n)          # 10 fits × 7 parameters, a few at a bound
         assert k >= binomial_floor(n, TARGET[0]), (what, k, n, binomial_floor(n, TARGET[0]))
     assert np.isfinite(df["validation_vaf"]).all()
+
+
+def test_one_bootstrap_replicate_is_refused():
+    from hoid.errors import ParameterError
+    from hoid.studies.spec import build_study
+
+    spec = build_study("paper2", plants=["SI"], noise_ratios=[0.5], methods=["U2_td"], realisations=1)
+    with pytest.raises(ParameterError, match=r"replicates=1: 0 \(no bootstrap\) or an integer >= 2"):
+        measure_realisation(spec, spec.cells[0], 1, ["U2_td"], replicates=1)
