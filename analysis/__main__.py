@@ -47,6 +47,10 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="multi-loop FC interpolation (default: %(default)s)")
     p.add_argument("--raw-interpolation", action="store_true",
                    help="interpolate raw coefficients instead of forcing-normalised ones")
+    p.add_argument("--u-weights", default="uniform", choices=["uniform", "sml"],
+                   help="row weights of the U methods: uniform = Paper II Eq. 8 as printed, sml = each "
+                        "residual divided by its run-to-run standard deviation, which removes the bias "
+                        "of the remnant in X (>= 3 runs per condition; default: %(default)s)")
     p.add_argument("--include-incomplete", action="store_true",
                    help="also use runs whose status is partial/aborted/invalid")
     p.add_argument("--ssid-density", type=in_range("--ssid-density", 1, MAX_POOL_DENSITY, integer=True), default=None,
@@ -140,6 +144,8 @@ def _parser() -> argparse.ArgumentParser:
 def _options(a) -> dict:
     opts = {"methods": a.methods, "interpolation": a.interpolation,
             "normalise": not a.raw_interpolation, "include_incomplete": a.include_incomplete}
+    if a.u_weights != "uniform":
+        opts["u_weights"] = a.u_weights
     if a.ssid_density is not None:
         opts["method_options"] = {"SSID": {"density": a.ssid_density}}
     if a.operator_model:

@@ -187,7 +187,8 @@ def _verdict_note(res: "SubjectResult") -> str:
             f"{fmt(t['max_halfwidth_ratio'])}× |estimate|), no_interval, low_vaf (VAF below {fmt(t['min_vaf'])} %), "
             f"validation_drop (VAF<sub>val</sub> more than {fmt(t['max_validation_drop'])} points below "
             "VAF<sub>ref</sub>), optimiser (no convergence), uncalibrated_interval (the method's intervals "
-            "covered the truth in under 90 % of simulated fits); <i>failed</i>: error, non_finite, negative_vaf. "
+            "covered the truth in under 90 % of simulated fits; the U methods reach it with --u-weights sml, OLDF "
+            "with --interpolation polar --raw-interpolation); <i>failed</i>: error, non_finite, negative_vaf. "
             "Doubtful and failed fits are shown, marked, and left out of cohort statistics.")
 
 

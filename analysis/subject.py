@@ -35,7 +35,7 @@ from analysis.fourier import average_condition
 from analysis.grouping import forcing_groups
 from analysis.loading import MeasurementRun, SubjectRuns, select_runs
 from analysis.remnant import VarianceParts, variance_decomposition
-from hoid.errors import DataError, HoidError
+from hoid.errors import DataError, HoidError, check_option
 from hoid.frequency.data import FrequencyData
 from hoid.identify import IdentificationResult, available_methods, get_method
 from hoid.metrics import NO_CROSSOVER, Crossover, fitted_crossover
@@ -198,7 +198,8 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
                       interpolation: str = "linear", normalise: bool = True,
                       omega_max_fit: float | None = None,
                       files: Sequence[str] = (), progress: Progress | None = None,
-                      operator_model: str | None = None, fit_check=None) -> ConditionResult:
+                      operator_model: str | None = None, fit_check=None,
+                      u_weights: str = "uniform") -> ConditionResult:
     """Analyse one condition's frequency data.
 
     Parameters
@@ -226,7 +227,14 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
         methods are reported "not applicable" and the rest of the analysis still runs.
     fit_check : analysis.fitcheck.FitCheck, optional
         Interval estimator, fold fits and verdict thresholds (default ``FitCheck()``).
+    u_weights : {"uniform", "sml"}
+        Row weights of the U methods: "uniform" (Paper II Eq. 8 as printed) or "sml"
+        (each residual divided by its run-to-run standard deviation,
+        :mod:`hoid.identify.rows`; needs >= 3 runs in the condition).
     """
+    from hoid.identify.rows import U_METHODS
+
+    check_option("u_weights", u_weights, ("uniform", "sml"))
     name = condition or str(fd.meta.get("condition", "condition"))
     from analysis.importing import canonical_plant
 
@@ -256,6 +264,8 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
             opts_all[m]["interpolation"] = interpolation
         if meth.accepts("normalise") and not normalise:  # raw coefficients, as above
             opts_all[m]["normalise"] = False
+        if m in U_METHODS and u_weights != "uniform":
+            opts_all[m]["weights"] = u_weights
         opts_all[m].update((method_options or {}).get(m, {}))
     named = operator_model or fd.meta.get("operator_model")
     try:

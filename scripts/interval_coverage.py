@@ -39,7 +39,8 @@ def _spec(args):
                        noise_ratios=[float(v) for v in args.noise_ratios.split(",")],
                        methods=args.methods.split(","), nm_options=nm,
                        realisations=max(_range(args.realisations)), protocol=args.protocol or None,
-                       interpolation=args.interpolation, normalise=not args.raw_interpolation)
+                       interpolation=args.interpolation, normalise=not args.raw_interpolation,
+                       u_weights=args.u_weights)
 
 
 def run(args) -> int:
@@ -118,6 +119,9 @@ def main(argv=None) -> int:
     r.add_argument("--raw-interpolation", action="store_true",
                    help="OLDF on the raw coefficients (preliminary report Eqs. 2.1-2.4) instead of "
                         "the forcing-normalised ones")
+    r.add_argument("--u-weights", default="uniform", choices=["uniform", "sml"],
+                   help="the U methods' row weights: Paper II Eq. 8 as printed, or each residual "
+                        "divided by its run-to-run standard deviation (sample ML)")
     r.add_argument("--protocol", default="bentinck2020", help="protocol of the cells ('' = reference tables)")
     r.add_argument("--workers", type=int, default=1, help="processes (this script runs one; start "
                    "several with disjoint --realisations)")

@@ -6,6 +6,10 @@ frequency (f_t is ~0 off ω_t, so at ω_d and ω_n only the feedback path is fit
 rows and the VAF use the same ones); :func:`vaf_of` is the suite's one VAF of a fitted
 operator model on frequency data, for every method family, the studies and the
 analysis.
+
+With ``scatter=True``, :func:`u_terms` also gives the run-to-run scatter of U and X at
+each row, the noise model of the U methods' sample-maximum-likelihood weighting
+(:mod:`hoid.identify.rows`, ``weights="sml"``).
 """
 
 from __future__ import annotations
@@ -17,21 +21,38 @@ import numpy as np
 from hoid.errors import check_option
 from hoid.metrics import vaf
 
-__all__ = ["u_terms", "vaf_of"]
+__all__ = ["u_terms", "vaf_of", "MIN_SCATTER_RUNS"]
+
+#: Fewest runs whose scatter gives the noise model of ``scatter=True``: the sample
+#: variance of complex data from M runs has 2(M − 1) real degrees of freedom, and the
+#: expected inverse variance (the sample-ML weight) is finite only above 2 of them.
+MIN_SCATTER_RUNS = 3
 
 
 def _coef(data, sig: str, s: str) -> np.ndarray:
     return np.asarray(data.coef(sig, s), dtype=complex)
 
 
-def u_terms(data, sets: Sequence[str], omega_max: float | None) -> dict[str, np.ndarray]:
+def u_terms(data, sets: Sequence[str], omega_max: float | None, *,
+            scatter: bool = False) -> dict[str, np.ndarray]:
     """The terms of ``U = H_ot F_t − H_ox X`` (Paper II Eq. 8) at the sets ``sets``.
 
     Returns ``omega`` (rad/s), ``y`` = U, ``a`` = F_t, ``b`` = −X and ``h`` (harmonic
     numbers), each concatenated over ``sets`` in the order given; remnant rows ("n") only
     up to ``omega_max`` (rad/s; None: all).
+
+    ``scatter=True`` adds the variance of the run average of U and X from the scatter of
+    the ``M = data.n_runs`` phase-corrected runs (``δ`` = a run minus the average):
+    ``s_uu = Σ|δU|²/(M(M−1))``, ``s_xx = Σ|δX|²/(M(M−1))`` and the complex covariance
+    ``c_xu = Σ δX·conj(δU)/(M(M−1))``.  The residual of a model ``H_oe`` at a row,
+    ``U − H_oe(H_op F_t − X)``, then has the variance ``s_uu + |H_oe|² s_xx +
+    2 Re(H_oe c_xu)`` (the target coefficient is the same in every run after phase
+    correction, so it adds none).  Needs the per-run coefficients of at least
+    :data:`MIN_SCATTER_RUNS` runs.
     """
-    parts = {k: [] for k in ("omega", "y", "a", "b", "h")}
+    if scatter:
+        _check_scatter(data)
+    parts = {k: [] for k in ("omega", "y", "a", "b", "h") + (("s_uu", "s_xx", "c_xu") if scatter else ())}
     ft_scale = float(np.max(np.abs(_coef(data, "f_t", "t")), initial=0.0))
     for s in sets:
         w = np.asarray(data.omega(s), dtype=float)
@@ -47,8 +68,33 @@ def u_terms(data, sets: Sequence[str], omega_max: float | None) -> dict[str, np.
         parts["a"].append(ft)
         parts["b"].append(-_coef(data, "x", s)[keep])
         parts["h"].append(np.asarray(data.k[s])[keep])
+        if scatter:
+            m = int(data.n_runs)
+            du = np.asarray(data.per_run[s]["u"], complex)[:, keep]
+            dx = np.asarray(data.per_run[s]["x"], complex)[:, keep]
+            du, dx = du - du.mean(axis=0), dx - dx.mean(axis=0)
+            n = m * (m - 1.0)
+            parts["s_uu"].append(np.sum(np.abs(du) ** 2, axis=0) / n)
+            parts["s_xx"].append(np.sum(np.abs(dx) ** 2, axis=0) / n)
+            parts["c_xu"].append(np.sum(dx * np.conj(du), axis=0) / n)
     out = {k: np.concatenate(v) for k, v in parts.items()}
     return out
+
+
+def _check_scatter(data) -> None:
+    from hoid.errors import DataError
+
+    per = getattr(data, "per_run", None)
+    m = int(data.n_runs)
+    if per is None or m < MIN_SCATTER_RUNS:
+        raise DataError(f"the run-to-run scatter (weights='sml') needs the per-run coefficients of "
+                        f">= {MIN_SCATTER_RUNS} runs; these data hold {m} run(s)"
+                        + ("" if per is not None else " without per-run coefficients"))
+    ft = np.asarray(per["t"]["f_t"], complex)
+    spread = np.max(np.abs(ft - ft.mean(axis=0)), initial=0.0)
+    if spread > 1e-9 * max(np.max(np.abs(ft), initial=0.0), 1e-300):
+        raise DataError(f"the run-to-run scatter (weights='sml') needs the same target coefficients in "
+                        f"every run (a phase-corrected average); they differ by up to {spread:.3g}")
 
 
 def vaf_of(data, model, theta, *, frequencies: Literal["forcing", "all"] = "all",

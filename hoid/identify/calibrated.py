@@ -31,7 +31,10 @@ estimator just outside the target may cover as well as one just inside.
 OLDF is measured in each of its readings of the multi-loop FC describing functions
 (:func:`variant`: linear or polar interpolation, normalised or raw coefficients): its
 error is that interpolation, so each reading covers differently, and a fit is judged by
-its own reading's coverage.
+its own reading's coverage.  The U methods are measured in both their weightings
+(``"<method>+sml"``: each residual divided by its run-to-run standard deviation, which
+removes the bias of the remnant in X; in that form every U method reaches the target
+on both plants).
 
 Methods that were not measured (SSID: its candidate-pool search makes the Monte-Carlo
 run too long for the table) default to the jackknife, and :func:`calibrated` is None.
@@ -94,6 +97,22 @@ MEASURED: Mapping[str, Mapping[str, Mapping[str, tuple[int, int]]]] = {
         "SI": {"gauss-newton": (416, 551), "jackknife": (390, 551), "combined": (534, 551)},
         "DI": {"gauss-newton": (694, 917), "jackknife": (499, 917), "combined": (862, 917)},
     },
+    "U1_t+sml": {
+        "SI": {"gauss-newton": (656, 726), "jackknife": (674, 726), "combined": (722, 726)},
+        "DI": {"gauss-newton": (854, 936), "jackknife": (856, 936), "combined": (933, 936)},
+    },
+    "U2_td+sml": {
+        "SI": {"gauss-newton": (762, 820), "jackknife": (791, 820), "combined": (817, 820)},
+        "DI": {"gauss-newton": (875, 960), "jackknife": (919, 960), "combined": (954, 960)},
+    },
+    "U1_n+sml": {
+        "SI": {"gauss-newton": (364, 711), "jackknife": (674, 711), "combined": (695, 711)},
+        "DI": {"gauss-newton": (361, 870), "jackknife": (827, 870), "combined": (836, 870)},
+    },
+    "U2_n+sml": {
+        "SI": {"gauss-newton": (731, 818), "jackknife": (784, 818), "combined": (815, 818)},
+        "DI": {"gauss-newton": (833, 959), "jackknife": (930, 959), "combined": (952, 959)},
+    },
 }
 
 
@@ -103,8 +122,17 @@ def variant(method: str, extra: Mapping[str, Any] | None = None) -> str:
     the fit's ``IdentificationResult.extra`` or options, with ``interpolation`` and
     ``normalise``), e.g. ``"OLDF+polar+raw"`` for polar interpolation of the raw
     coefficients.  Its intervals cover differently in each reading (the interpolation
-    error is OLDF's bias), so each is measured on its own."""
-    if method != "OLDF" or not extra:
+    error is OLDF's bias), so each is measured on its own.  A U method fitted with
+    ``weights="sml"`` (each residual divided by its run-to-run standard deviation) is
+    ``"<method>+sml"``: that weighting removes the bias of X's remnant, so it is measured
+    on its own too."""
+    from hoid.identify.rows import U_METHODS
+
+    if not extra:
+        return method
+    if method in U_METHODS:
+        return method + "+sml" if extra.get("weights") == "sml" else method
+    if method != "OLDF":
         return method
     key = method
     if extra.get("interpolation", "linear") == "polar":

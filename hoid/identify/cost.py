@@ -18,6 +18,17 @@ The cost is ``J(theta) = Σ_k W_k |eps_k|² / Σ_k W_k |y_k|²``.  The constant 
 dimensionless, so one absolute simplex tolerance suits every method and data unit, and
 ``1 − J`` is a VAF-like fit quality for the U methods.
 
+``U`` rows that carry a noise model (``s_uu``, ``s_xx``, ``c_xu``: the variances and
+covariance of the run-averaged U and X, :func:`hoid.frequency.umethod.u_terms`) are the
+sample-maximum-likelihood form of Eq. 8: each residual is divided by its own standard
+deviation at θ, ``σ_k(θ)² = s_uu + |H_oe|² s_xx + 2 Re(H_oe c_xu)``.  Least squares on U
+is biased whenever X carries remnant (X is a regressor of Eq. 8, and in the closed loop
+its noise is the operator's own remnant fed back: ``E J`` gains ``s_uu |1 + H_oe H_ce|²``,
+which pulls ``H_oe`` towards ``−1/H_ce``); the normalised residuals remove that term
+from the minimum (Schoukens, Pintelon, Vandersteen & Guillaume, Automatica 33(6), 1997:
+frequency-domain identification with a non-parametric noise model from repeated
+periods).  Their energy is ``Σ W |y|²/s_uu``.
+
 :class:`RowCost` evaluates it with the operator model's own numpy code
 (:class:`hoid.models.operator.PreviewModel` ``H_op``/``H_oe``) for a batch of parameter
 vectors; the Nelder–Mead family adds a compiled backend on top
@@ -61,6 +72,12 @@ class CostRows:
         recursion of the compiled kernel).
     omega_base : float
         rad/s; 0 when ``harmonic`` is None.
+    s_uu, s_xx : ndarray (K,) or None
+        ``U`` rows: variance of the run-averaged U and X (their units squared); a row
+        with ``s_uu > 0`` is weighted by its residual's variance at θ (module
+        docstring).  None: plain least squares.
+    c_xu : ndarray complex (K,) or None
+        Covariance ``E δX·conj(δU)`` of the run-averaged X and U; with ``s_uu``.
     """
 
     kind: np.ndarray
@@ -71,6 +88,9 @@ class CostRows:
     weight: np.ndarray
     harmonic: np.ndarray | None = None
     omega_base: float = 0.0
+    s_uu: np.ndarray | None = None
+    s_xx: np.ndarray | None = None
+    c_xu: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         K = np.asarray(self.omega).shape
@@ -91,11 +111,45 @@ class CostRows:
         w = np.asarray(self.weight)
         if np.any(w < 0) or not np.any(w > 0):
             raise DataError("weights must be >= 0 with at least one > 0")
+        noise = (self.s_uu, self.s_xx, self.c_xu)
+        if any(v is not None for v in noise):
+            if any(v is None for v in noise):
+                raise DataError("cost rows: s_uu, s_xx and c_xu come together")
+            for name in ("s_uu", "s_xx", "c_xu"):
+                v = np.asarray(getattr(self, name))
+                if v.shape != K or not np.all(np.isfinite(v)):
+                    raise DataError(f"cost rows: {name} must be finite with one value per row")
+            if np.any(np.asarray(self.s_uu) < 0) or np.any(np.asarray(self.s_xx) < 0):
+                raise DataError("cost rows: s_uu and s_xx are variances (>= 0)")
+            if np.any((np.asarray(self.s_uu) > 0) & (np.asarray(self.kind) != KINDS.index("U"))):
+                raise DataError("cost rows: a noise model (s_uu > 0) applies to U rows only")
+
+    @property
+    def noise(self) -> np.ndarray:
+        """``(K, 4)`` float: ``s_uu, s_xx, Re c_xu, Im c_xu`` per row (zeros: plain rows)."""
+        K = np.asarray(self.omega).size
+        if self.s_uu is None:
+            return np.zeros((K, 4))
+        c = np.asarray(self.c_xu, dtype=complex)
+        return np.column_stack([np.asarray(self.s_uu, float), np.asarray(self.s_xx, float), c.real, c.imag])
 
     @property
     def energy(self) -> float:
-        """Σ W |y|², the normalisation of the cost."""
-        return float(np.sum(self.weight * np.abs(self.y) ** 2))
+        """Σ W |y|² (rows with a noise model: Σ W |y|²/s_uu), the normalisation of the cost."""
+        e = self.weight * np.abs(self.y) ** 2
+        if self.s_uu is not None:
+            su = np.asarray(self.s_uu, float)
+            e = np.where(su > 0, e / np.where(su > 0, su, 1.0), e)
+        return float(np.sum(e))
+
+    def sigma(self, H_oe: np.ndarray) -> np.ndarray | None:
+        """Standard deviation of each row's residual at the model response ``H_oe``
+        (..., K), 1 at plain rows; None without a noise model."""
+        if self.s_uu is None:
+            return None
+        su = np.asarray(self.s_uu, float)
+        var = su + np.abs(H_oe) ** 2 * np.asarray(self.s_xx, float) + 2.0 * np.real(H_oe * np.asarray(self.c_xu))
+        return np.where(su > 0, np.sqrt(np.maximum(var, 0.0)), 1.0)
 
 
 class RowCost:
@@ -153,4 +207,8 @@ class RowCost:
                 e[:, ix] = op * oe - y
             else:
                 e[:, ix] = oe - y
+        sd = r.sigma(Hoe)
+        if sd is not None:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                e = e / sd
         return e

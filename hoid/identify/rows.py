@@ -21,7 +21,10 @@ its fits.  ``ω_max`` defaults to the highest forcing frequency of the data.
 Weights ``W_k`` default to 1 at every row (the thesis does not state others), except
 OLDF's outer, extrapolated points, which get 0 (Prelim. Sec. 7.3.4).  ``weights`` may be
 ``"uniform"``, ``"inverse_omega"`` (W = 1/ω, flattens the emphasis on high frequencies),
-a callable ``omega -> W`` or an array with one weight per row (rows ordered as the
+``"sml"`` (the U methods only: each row's residual divided by its own standard deviation
+at θ, from the run-to-run scatter of U and X — the sample-maximum-likelihood form of
+Eq. 8, :mod:`hoid.identify.cost`; needs the per-run coefficients of at least three
+runs), a callable ``omega -> W`` or an array with one weight per row (rows ordered as the
 method lists them: ω_t block first, then ω_d, then ω_n; OLDF: ω_t ∪ ω_d sorted, H_ot rows
 then H_ox rows).
 """
@@ -38,7 +41,10 @@ from hoid.frequency.multiloop import multiloop_fc
 from hoid.frequency.umethod import u_terms
 from hoid.identify.cost import KINDS, CostRows
 
-__all__ = ["METHODS", "MethodInfo", "build_rows"]
+__all__ = ["METHODS", "MethodInfo", "U_METHODS", "build_rows"]
+
+#: The methods fitted on U (Paper II Eq. 8); ``weights="sml"`` applies to these.
+U_METHODS: tuple[str, ...] = ("U1_t", "U2_td", "U1_n", "U2_n")
 
 _K = {k: i for i, k in enumerate(KINDS)}
 
@@ -84,13 +90,14 @@ def _check_set(data, s: str, method: str) -> None:
 
 
 def _weights(weights, omega: np.ndarray, base: np.ndarray, method: str) -> np.ndarray:
-    if weights is None or (isinstance(weights, str) and weights == "uniform"):
+    if weights is None or (isinstance(weights, str) and weights in ("uniform", "sml")):
         w = np.ones_like(omega)
     elif isinstance(weights, str) and weights == "inverse_omega":
         w = 1.0 / omega
     elif isinstance(weights, str):
         raise ParameterError(f"weights={weights!r} is not allowed; choose 'uniform', 'inverse_omega', "
-                             "a callable of omega (rad/s) or an array with one weight per row")
+                             "'sml' (U methods), a callable of omega (rad/s) or an array with one "
+                             "weight per row")
     elif callable(weights):
         w = np.asarray(weights(omega.copy()), dtype=float)
         if w.shape != omega.shape:
@@ -152,11 +159,22 @@ def build_rows(method: str, data, *, weights=None, omega_max: float | None = Non
     elif not omega_max > 0:
         raise ParameterError(f"omega_max={omega_max!r} rad/s must be > 0")
     wb = 2.0 * np.pi / data.base_period
-    if method in ("U1_t", "U2_td", "U1_n", "U2_n"):
+    sml = isinstance(weights, str) and weights == "sml"
+    if sml and method not in U_METHODS:
+        raise ParameterError(f"{method}: weights='sml' weights the U rows of Eq. 8 by their noise; "
+                             f"it applies to {', '.join(U_METHODS)}")
+    noise = {}
+    if method in U_METHODS:
         use = {"U1_t": ["t"], "U2_td": ["t", "d"], "U1_n": ["t", "n"], "U2_n": ["t", "d", "n"]}[method]
-        r = u_terms(data, use, omega_max)
+        r = u_terms(data, use, omega_max, scatter=sml)
         om, y, a, b, h = r["omega"], r["y"], r["a"], r["b"], r["h"]
         kind, base = np.full(om.size, _K["U"]), np.ones(om.size)
+        if sml:
+            if not np.all(r["s_uu"] > 0):
+                i = int(np.flatnonzero(~(r["s_uu"] > 0))[0])
+                raise DataError(f"{method}: weights='sml' needs run-to-run scatter of U at every row; "
+                                f"U is the same in every run at {om[i]:g} rad/s")
+            noise = {"s_uu": r["s_uu"], "s_xx": r["s_xx"], "c_xu": r["c_xu"]}
     elif method in ("CLDF_t", "CLDF_td"):
         om, y, kind, h, a, b, base = _closed_loop_rows(data, method)
     else:  # OLDF
@@ -165,4 +183,4 @@ def build_rows(method: str, data, *, weights=None, omega_max: float | None = Non
     harmonic_ok = np.allclose(h * wb, om, rtol=1e-9, atol=0.0)
     return CostRows(kind=np.asarray(kind, np.int64), omega=om, y=y, a=a, b=b, weight=W,
                     harmonic=np.asarray(h, np.int64) if harmonic_ok else None,
-                    omega_base=wb if harmonic_ok else 0.0)
+                    omega_base=wb if harmonic_ok else 0.0, **noise)

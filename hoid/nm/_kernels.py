@@ -29,7 +29,8 @@ _TAB = 32
 
 
 def prepare(rows) -> tuple:
-    """Arrays of ``rows`` (sorted by frequency) plus harmonic numbers (−1: not on a grid)."""
+    """Arrays of ``rows`` (sorted by frequency) plus harmonic numbers (−1: not on a grid)
+    and the rows' noise model (``CostRows.noise``, zeros for plain rows)."""
     omega = np.asarray(rows.omega, dtype=float)
     order = np.argsort(omega, kind="stable")
     if rows.harmonic is not None and rows.omega_base > 0:
@@ -42,25 +43,35 @@ def prepare(rows) -> tuple:
     c = lambda v: np.ascontiguousarray(np.asarray(v)[order])  # noqa: E731
     return (c(omega), c(np.asarray(rows.kind, dtype=np.int64)), c(np.asarray(rows.a, dtype=complex)),
             c(np.asarray(rows.b, dtype=complex)), c(np.asarray(rows.y, dtype=complex)),
-            c(np.asarray(rows.weight, dtype=float)), np.ascontiguousarray(h), (wb, nq))
+            c(np.asarray(rows.weight, dtype=float)), np.ascontiguousarray(h), (wb, nq),
+            np.ascontiguousarray(np.asarray(rows.noise, dtype=float)[order]))
 
 
 def cost(theta: np.ndarray, slot: np.ndarray, eq: int, disp: int, prep: tuple) -> np.ndarray:
     """Unnormalised ``Σ W |eps|²`` for each row of ``theta`` (B, n_par)."""
-    omega, kind, a, b, y, w, h, grid = prep
-    return _cost(theta, slot, eq, disp, omega, kind, a, b, y, w, h, grid)
+    omega, kind, a, b, y, w, h, grid, nz = prep
+    return _cost(theta, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)
+
+
+@njit(cache=True, fastmath={"contract"})
+def _var(hoe, suu, sxx, cr, ci):  # pragma: no cover - compiled
+    """Variance of a U row's residual at the model response ``hoe``:
+    ``s_uu + |H_oe|² s_xx + 2 Re(H_oe c_xu)`` (``c_xu = cr + j ci``)."""
+    return suu + (hoe.real * hoe.real + hoe.imag * hoe.imag) * sxx + 2.0 * (hoe.real * cr - hoe.imag * ci)
 
 
 @njit(cache=True, fastmath={"contract"})  # FMA contraction only: no NaN/inf or reordering licence
-def _cost(theta, slot, eq, disp, omega, kind, a, b, y, w, h, grid):  # pragma: no cover - compiled
+def _cost(theta, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz):  # pragma: no cover - compiled
     """Unnormalised ``Σ W|eps|²`` per parameter vector.
 
     Arguments in order: ``theta`` (B, n_par); ``slot`` (index of each of
     ``hoid.nm.cost._SLOTS`` in theta, −1 if absent); equalisation code ``eq`` (0 gain,
     1 SI, 2 DI); display code ``disp`` (0 preview, 1 pursuit, 2 compensatory); then the
     arrays of :func:`prepare`: ``omega`` (rad/s), row ``kind``, coefficients ``a, b``,
-    data ``y``, weights ``w``, harmonics ``h`` (−1 off-grid) and ``grid`` =
-    (ω_base, number of 32-blocks of the rotation tables).
+    data ``y``, weights ``w``, harmonics ``h`` (−1 off-grid), ``grid`` =
+    (ω_base, number of 32-blocks of the rotation tables) and the noise model ``nz``
+    (K, 4) = ``s_uu, s_xx, Re c_xu, Im c_xu``: a U row with ``s_uu > 0`` is divided by
+    its residual's variance ``s_uu + |H_oe|² s_xx + 2 Re(H_oe c_xu)`` at θ.
     """
     B = theta.shape[0]
     K = omega.shape[0]
@@ -111,9 +122,13 @@ def _cost(theta, slot, eq, disp, omega, kind, a, b, y, w, h, grid):  # pragma: n
                 # U row without target power (ω_d, ω_n): U_mod = −H_oe X, the prefilter
                 # and its lag cancel; D = (wn² − ω² + 2jζ wn ω)(1 + jT_le ω)
                 dn = complex(wn2 - om * om, 2.0 * ze * wn * om) * complex(1.0, Tle * om)
-                nn = (Ke * wn2) * complex(1.0, TLe * om) * (zv * b[k])
+                g = (Ke * wn2) * complex(1.0, TLe * om) * zv
+                nn = g * b[k]
                 r = nn - y[k] * dn
-                acc += w[k] * (r.real * r.real + r.imag * r.imag) / (dn.real * dn.real + dn.imag * dn.imag)
+                d2 = dn.real * dn.real + dn.imag * dn.imag
+                if nz[k, 0] > 0.0:
+                    d2 *= _var(g / dn, nz[k, 0], nz[k, 1], nz[k, 2], nz[k, 3])
+                acc += w[k] * (r.real * r.real + r.imag * r.imag) / d2
                 continue
             if hk < 0:
                 zf = complex(math.cos(om * tf), math.sin(om * tf))
@@ -124,10 +139,15 @@ def _cost(theta, slot, eq, disp, omega, kind, a, b, y, w, h, grid):  # pragma: n
                 # N = K_e wn² (1 + jT_Le ω)·e^{-jωτv}·[K_f e^{jωτf} F_t - (1 + jT_lf ω) X]
                 # D = (wn² - ω² + 2jζ wn ω)(1 + jT_lf ω)(1 + jT_le ω)
                 lf = complex(1.0, Tlf * om)
-                dn = complex(wn2 - om * om, 2.0 * ze * wn * om) * lf * complex(1.0, Tle * om)
-                nn = (Ke * wn2) * complex(1.0, TLe * om) * (zv * (Kf * zf * a[k] + lf * b[k]))
+                doe = complex(wn2 - om * om, 2.0 * ze * wn * om) * complex(1.0, Tle * om)
+                dn = doe * lf
+                g = (Ke * wn2) * complex(1.0, TLe * om) * zv
+                nn = g * (Kf * zf * a[k] + lf * b[k])
                 r = nn - y[k] * dn
-                acc += w[k] * (r.real * r.real + r.imag * r.imag) / (dn.real * dn.real + dn.imag * dn.imag)
+                d2 = dn.real * dn.real + dn.imag * dn.imag
+                if nz[k, 0] > 0.0:
+                    d2 *= _var(g / doe, nz[k, 0], nz[k, 1], nz[k, 2], nz[k, 3])
+                acc += w[k] * (r.real * r.real + r.imag * r.imag) / d2
                 continue
             s = complex(0.0, om)
             if eq == 1:
@@ -157,17 +177,17 @@ def _cost(theta, slot, eq, disp, omega, kind, a, b, y, w, h, grid):  # pragma: n
 
 
 @njit(cache=True)
-def _cost1(p, slot, eq, disp, omega, kind, a, b, y, w, h, grid):  # pragma: no cover - compiled
+def _cost1(p, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz):  # pragma: no cover - compiled
     """Cost of one parameter vector (same arithmetic as :func:`_cost`)."""
-    return _cost(p.reshape(1, p.size), slot, eq, disp, omega, kind, a, b, y, w, h, grid)[0]
+    return _cost(p.reshape(1, p.size), slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)[0]
 
 
 @njit(cache=True)
-def _fz(z, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid):  # pragma: no cover
+def _fz(z, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz):  # pragma: no cover
     """Cost at unbounded ``z`` (sine map ``theta = lo + half·(1 + sin z)``); other
     arguments as :func:`_cost`."""
     p = lo + half * (1.0 + np.sin(z))
-    f = _cost1(p, slot, eq, disp, omega, kind, a, b, y, w, h, grid)
+    f = _cost1(p, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)
     return f if np.isfinite(f) else np.inf
 
 
@@ -190,7 +210,7 @@ def _sort(sim, fsim):  # pragma: no cover - compiled
         sim[i + 1] = row
 
 
-def _nm_rows(sims, lo, half, scale, slot, eq, disp, omega, kind, a, b, y, w, h, grid,
+def _nm_rows(sims, lo, half, scale, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz,
             xatol, fatol, maxiter):  # pragma: no cover - compiled
     """Nelder–Mead on each simplex of ``sims`` (B, n+1, n) in z, cost scaled by ``scale``.
 
@@ -209,7 +229,7 @@ def _nm_rows(sims, lo, half, scale, slot, eq, disp, omega, kind, a, b, y, w, h, 
         sim = sims[ib].copy()
         fsim = np.empty(n1)
         for j in range(n1):
-            fsim[j] = scale * _fz(sim[j], lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid)
+            fsim[j] = scale * _fz(sim[j], lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)
         nfev += n1
         _sort(sim, fsim)
         it = 1
@@ -231,12 +251,12 @@ def _nm_rows(sims, lo, half, scale, slot, eq, disp, omega, kind, a, b, y, w, h, 
                     s += sim[j, i]
                 xbar[i] = s / n
             xr = 2.0 * xbar - 1.0 * sim[n1 - 1]
-            fr = scale * _fz(xr, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid)
+            fr = scale * _fz(xr, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)
             nfev += 1
             shrink = False
             if fr < fsim[0]:
                 xe = 3.0 * xbar + (-2.0) * sim[n1 - 1]
-                fe = scale * _fz(xe, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid)
+                fe = scale * _fz(xe, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)
                 nfev += 1
                 if fe < fr:
                     sim[n1 - 1] = xe
@@ -249,7 +269,7 @@ def _nm_rows(sims, lo, half, scale, slot, eq, disp, omega, kind, a, b, y, w, h, 
                 fsim[n1 - 1] = fr
             elif fr < fsim[n1 - 1]:
                 xc = 1.5 * xbar + (-0.5) * sim[n1 - 1]
-                fc = scale * _fz(xc, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid)
+                fc = scale * _fz(xc, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)
                 nfev += 1
                 if fc <= fr:
                     sim[n1 - 1] = xc
@@ -258,7 +278,7 @@ def _nm_rows(sims, lo, half, scale, slot, eq, disp, omega, kind, a, b, y, w, h, 
                     shrink = True
             else:
                 xcc = 0.5 * xbar + 0.5 * sim[n1 - 1]
-                fcc = scale * _fz(xcc, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid)
+                fcc = scale * _fz(xcc, lo, half, slot, eq, disp, omega, kind, a, b, y, w, h, grid, nz)
                 nfev += 1
                 if fcc < fsim[n1 - 1]:
                     sim[n1 - 1] = xcc
@@ -269,7 +289,7 @@ def _nm_rows(sims, lo, half, scale, slot, eq, disp, omega, kind, a, b, y, w, h, 
                 for j in range(1, n1):
                     sim[j] = sim[0] + 0.5 * (sim[j] - sim[0])
                     fsim[j] = scale * _fz(sim[j], lo, half, slot, eq, disp, omega, kind, a, b, y, w,
-                                          h, grid)
+                                          h, grid, nz)
                 nfev += n1 - 1
             it += 1
             _sort(sim, fsim)

@@ -33,8 +33,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the starts (default 0)")
     p.add_argument("--implementation", choices=("fast", "reference"), default="fast",
                    help="fast (compiled/batched) or the plain scipy loop")
-    p.add_argument("--weights", choices=("uniform", "inverse_omega"), default="uniform",
-                   help="cost weights per frequency: 1 (the thesis) or 1/omega (default uniform)")
+    p.add_argument("--weights", choices=("uniform", "inverse_omega", "sml"), default="uniform",
+                   help="cost weights per frequency: 1 (the thesis), 1/omega, or sml (U methods: each "
+                        "residual divided by its run-to-run standard deviation, the other methods "
+                        "uniform; default uniform)")
     p.add_argument("--omega-max", type=float, default=None,
                    help="highest remnant frequency of U1_n/U2_n and the VAF, rad/s "
                         "(default: highest forcing frequency)")
@@ -72,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
 def _identify(args) -> int:
     from hoid.frequency.data import read_parquet
     from hoid.identify.registry import get_method
-    from hoid.identify.rows import METHODS
+    from hoid.identify.rows import METHODS, U_METHODS
 
     data = read_parquet(args.data)
     if args.methods.strip() == "all":
@@ -86,7 +88,8 @@ def _identify(args) -> int:
     for name, fn in fns:
         if name in METHODS:
             r = fn(data, starts=args.starts, seed=args.seed, implementation=args.implementation,
-                   weights=args.weights, omega_max=args.omega_max,
+                   weights=args.weights if args.weights != "sml" or name in U_METHODS else "uniform",
+                   omega_max=args.omega_max,
                    interpolation=args.interpolation, polish=args.polish,
                    threads=args.threads)
         else:

@@ -125,7 +125,9 @@ def identify(method: str, data, *, starts: int = 100, seed: int | None = 0, weig
                "f_starts": ms.f_starts.tolist(),
                "optimiser_time": ms.wall_time, "model": repr(model),
                "bounds": {n: [lo, hi] for n, lo, hi in zip(spec.names, spec.lower, spec.upper)},
-               "cost_normalisation": "sum W|eps|^2 / sum W|data|^2",
+               "cost_normalisation": ("sum W|eps/sigma|^2 / sum W|data|^2/s_uu" if rows.s_uu is not None
+                                      else "sum W|eps|^2 / sum W|data|^2"),
+               **({"weights": weights} if isinstance(weights, str) else {}),
                "polish": bool(polish), "bounds_source": BOUNDS_SOURCE, "stderr_dof": dof,
                **({"interpolation": interpolation, "normalise": bool(normalise)} if method == "OLDF" else {})},
         at_bound=at_bound(model.mapping(theta), lims), stderr=se,

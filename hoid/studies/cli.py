@@ -23,7 +23,7 @@ from hoid.errors import ArgumentParser, HoidError, ParameterError, cli_main, in_
 from hoid.exitcodes import epilog, ExitCode
 from hoid.identify.bounds import MAX_POOL_DENSITY
 from hoid.parallel import MAX_WORKERS, add_scheduler_options
-from hoid.studies.spec import DEFAULT_PROTOCOL, FOLD_FITS, INTERPOLATIONS
+from hoid.studies.spec import DEFAULT_PROTOCOL, FOLD_FITS, INTERPOLATIONS, U_WEIGHTS
 
 __all__ = ["main", "build_parser"]
 
@@ -89,6 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--raw-interpolation", action="store_true",
                     help="interpolate the raw Fourier coefficients, as Prelim. Eqs. 2.1-2.4 print them, "
                          "instead of the coefficients divided by their own forcing coefficient (the default)")
+    ap.add_argument("--u-weights", choices=U_WEIGHTS, default="uniform",
+                    help="the U methods' row weights: uniform = Paper II Eq. 8 as printed (default), "
+                         "sml = each residual divided by its run-to-run standard deviation, which removes "
+                         "the bias of the remnant in X (needs >= 3 runs per condition)")
     ap.add_argument("--di-limits", choices=("narrowed", "full"), default="narrowed",
                     help="paper1: narrow the DI K_e and tau_f limits above d_CP = 5 as Paper I Sec. V-B "
                          "does (default %(default)s; window: App. Table 1.1 DI ranges) or keep the full limits")
@@ -164,7 +168,7 @@ def _main(argv: list[str] | None) -> int:
                        forcing=args.forcing, disturbance_scaling=args.disturbance_scaling,
                        remnant=args.remnant, interpolation=args.interpolation,
                        normalise=not args.raw_interpolation, di_limits=args.di_limits,
-                       fold_fits=args.fold_fits, fold_starts=args.fold_starts)
+                       fold_fits=args.fold_fits, fold_starts=args.fold_starts, u_weights=args.u_weights)
     have = set(available_methods())
     missing = sorted({v.method for v in spec.variants} - have)
     if missing and not args.report_only:
@@ -217,7 +221,8 @@ def _forcing_main(args, argv) -> int:
               nm_options={"starts": args.starts} if args.starts else None, di_gain=args.di_gain,
               n_targets=args.n_targets, remnant=args.remnant, protocol=args.protocol,
               interpolation=args.interpolation, normalise=not args.raw_interpolation,
-              fold_fits=args.fold_fits, fold_starts=args.fold_starts)
+              fold_fits=args.fold_fits, fold_starts=args.fold_starts,
+              u_weights=getattr(args, "u_weights", "uniform"))
     if args.noise_ratios is not None:
         kw["noise_ratios"] = args.noise_ratios
     specs = forcing_specs(forcing_sets=[args.forcing] if args.forcing else None or

@@ -47,6 +47,7 @@ __all__ = [
     "PAPER2_SSID_DENSITY",
     "PAPER2_METHODS",
     "UMETHODS",
+    "U_WEIGHTS",
     "Cell",
     "MethodVariant",
     "Task",
@@ -80,6 +81,8 @@ REMNANT_MODES: tuple[str, ...] = ("noise_ratio", "fixed_gain", "shared_gain")
 #: the experiment whose settings the studies take by default (protocols/bentinck2020.toml:
 #: forcing set, output-equivalent disturbance, timing, plant gains, remnant lag)
 DEFAULT_PROTOCOL = "bentinck2020"
+#: Row weights of the U methods: Paper II Eq. 8 as printed, or sample-maximum-likelihood.
+U_WEIGHTS: tuple[str, ...] = ("uniform", "sml")
 #: OLDF / DF-spread coefficient interpolation (:func:`hoid.frequency.multiloop.multiloop_fc`)
 INTERPOLATIONS: tuple[str, ...] = ("linear", "polar")
 #: Paper I Sec. V-B: "for DI dynamics ... the limits for K_e and tau_f are adjusted
@@ -220,6 +223,9 @@ class StudySpec:
     #: (True, the default) or interpolated raw as Prelim. Eqs. 2.1-2.4 print them
     interpolation: str = "linear"
     normalise: bool = True
+    #: the U methods' row weights: "uniform" (Paper II Eq. 8 as printed) or "sml" (each
+    #: residual divided by its run-to-run standard deviation, :mod:`hoid.identify.rows`)
+    u_weights: str = "uniform"
     #: which fits get their leave-one-run-out refits (:data:`FOLD_FITS`) and their starts
     fold_fits: str = "local"
     fold_starts: int = 5
@@ -253,6 +259,8 @@ class StudySpec:
 
         d.update({k: getattr(self, k) for k in ("disturbance_scaling", "remnant", "protocol",
                                                 "protocol_hash", "interpolation", "normalise")})
+        if self.u_weights != "uniform":  # absent at the default: folders made before it resume
+            d["u_weights"] = self.u_weights
         d["verdict"] = {"fold_fits": self.fold_fits, "fold_starts": int(self.fold_starts),
                         **DEFAULT_THRESHOLDS.to_dict()}
         return d
@@ -302,7 +310,7 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
                 forcing: str | None = None, disturbance_scaling: str | None = None,
                 remnant: str = "noise_ratio", interpolation: str = "linear", normalise: bool = True,
                 di_limits: str = "narrowed", fold_fits: str = "local",
-                fold_starts: int | None = None) -> StudySpec:
+                fold_starts: int | None = None, u_weights: str = "uniform") -> StudySpec:
     """The specification of ``paper2``, ``paper1`` or ``umethods``.
 
     Parameters
@@ -372,13 +380,19 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
     fold_starts : int, optional
         Starts of a Nelder–Mead fold fit (default
         :data:`hoid.identify.resampling.FOLD_STARTS`, as the subject analysis).
+    u_weights : {"uniform", "sml"}
+        Row weights of the U methods (:data:`U_WEIGHTS`): "uniform" is Paper II Eq. 8 as
+        printed; "sml" divides each residual by its run-to-run standard deviation, which
+        removes the bias of X's remnant (:mod:`hoid.identify.cost`).
     """
     check_option("study", name, STUDIES)
     check_option("remnant", remnant, REMNANT_MODES)
     check_option("interpolation", interpolation, INTERPOLATIONS)
     check_option("di_limits", di_limits, ("narrowed", "full"))
     check_option("fold_fits", fold_fits, FOLD_FITS)
+    check_option("u_weights", u_weights, U_WEIGHTS)
     from hoid.identify.resampling import FOLD_STARTS
+    from hoid.identify.rows import U_METHODS
 
     fold_starts = FOLD_STARTS if fold_starts is None else fold_starts
     if isinstance(fold_starts, bool) or int(fold_starts) != fold_starts or fold_starts < 1:
@@ -432,6 +446,8 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
                 o["interpolation"] = interpolation
                 if not normalise:
                     o["normalise"] = False
+            if m in U_METHODS and u_weights != "uniform":
+                o["weights"] = u_weights
             return o
 
         variants = tuple(MethodVariant(m, m, options(m)) for m in names)
@@ -456,7 +472,7 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
                      realisations=int(realisations), seed=int(seed), n_targets=int(n_targets),
                      df_spread=df, quick=bool(quick), remnant=remnant,
                      interpolation=interpolation, normalise=bool(normalise), fold_fits=fold_fits,
-                     fold_starts=int(fold_starts), **setup)
+                     fold_starts=int(fold_starts), u_weights=u_weights, **setup)
 
 
 def _protocol_cells(protocol: str, plants: Sequence[str], ratios: Sequence[float],

@@ -199,6 +199,10 @@ def run_task(spec: StudySpec, task: Task, data) -> dict[str, Any]:
         else:
             method = get_method(task.variant.method)
             opts = dict(task.variant.options)
+            if opts.get("weights") == "sml" and task.cell.noise_ratio == 0:
+                # noiseless runs have no scatter to weight by; both forms of Eq. 8 have
+                # the truth as their minimum there, so the cell is fitted as printed
+                opts["weights"] = "uniform"
             if method.accepts("seed"):  # the multi-start NM draws its starts from the task seed
                 opts.setdefault("seed", task.seed)
             res = method(data, **opts)

@@ -148,3 +148,35 @@ def test_subject_analysis_reports_bootstrap_intervals_when_asked(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "analysis", "subject", str(tmp_path / "S02"), "--out", str(out),
                           "--replicates", "1"], capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "replicates=1 must be an integer >= 2" in bad.stderr
+
+
+@pytest.mark.slow
+def test_subject_analysis_fits_the_u_methods_by_sample_ml_when_asked(tmp_path):
+    # U1_t by least squares on noisy DI runs cannot be calibrated (its intervals covered
+    # 86 % of simulated truths: doubtful, uncalibrated_interval); typed with --u-weights
+    # sml, the same runs are fitted with each residual divided by its run-to-run standard
+    # deviation, and the fit is judged by that form's own measured coverage
+    from hoid.identify.calibrated import coverage
+    from hoid.models.plants import PLANT_GAIN, double_integrator
+
+    cond = (SimCondition("DI-ft", double_integrator(PLANT_GAIN["DI"]), False, 0.3, PAPER2_THETA["DI"]),)
+    write_simulated_subject(tmp_path / "S03", "S03", conditions=cond, n_runs=4, seed=9)
+    env = dict(os.environ, SDL_VIDEODRIVER="dummy")
+    fits = {}
+    for w in ("uniform", "sml"):
+        out = tmp_path / w
+        proc = subprocess.run([sys.executable, "-m", "analysis", "subject", str(tmp_path / "S03"), "--out",
+                               str(out), "--methods", "U1_t", "--u-weights", w, "--fold-starts", "2"],
+                              capture_output=True, text=True, timeout=600, env=env)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+        fits[w] = pd.read_csv(out / "S03" / "fits.csv").iloc[0]
+    ls, sml = fits["uniform"], fits["sml"]
+    assert ls["calibration_key"] == "U1_t" and "uncalibrated_interval" in str(ls["reasons"])
+    assert sml["calibration_key"] == "U1_t+sml" and "uncalibrated_interval" not in str(sml["reasons"])
+    est = default_estimator("U1_t+sml", "DI")
+    assert sml["uncertainty_method"] == est
+    assert sml["interval_coverage"] == pytest.approx(coverage("U1_t+sml", est, "DI"))
+    assert sml["interval_coverage"] >= 0.9
+    bad = subprocess.run([sys.executable, "-m", "analysis", "subject", str(tmp_path / "S03"), "--out",
+                          str(tmp_path / "x"), "--u-weights", "ml"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--u-weights" in bad.stderr and "'sml'" in bad.stderr

@@ -90,3 +90,32 @@ def test_one_bootstrap_replicate_is_refused():
     spec = build_study("paper2", plants=["SI"], noise_ratios=[0.5], methods=["U2_td"], realisations=1)
     with pytest.raises(ParameterError, match=r"replicates=1: 0 \(no bootstrap\) or an integer >= 2"):
         measure_realisation(spec, spec.cells[0], 1, ["U2_td"], replicates=1)
+
+
+@pytest.mark.slow
+def test_u1t_sml_intervals_cover_the_truth_with_di():
+    # U1_t with DI is the cell least-squares U1_t cannot calibrate (combined 86 %: the
+    # remnant in X biases it).  With weights="sml" its default interval must cover: a
+    # fresh sample (study seed 7), 8 realisations at NR 0.5, the same binomial floor as
+    # above.  Least squares on the same data is shown to fall short, so the test tells
+    # the two apart.
+    from hoid.studies.spec import build_study
+
+    counts = {}
+    for w in ("sml", "uniform"):
+        spec = build_study("paper2", plants=["DI"], noise_ratios=[0.5], methods=["U1_t"],
+                           nm_options={"starts": 20}, realisations=8, protocol="bentinck2020",
+                           seed=7, u_weights=w)
+        df = pd.DataFrame([row for r in range(1, 9)
+                           for row in measure_realisation(spec, spec.cells[0], r, ["U1_t"], replicates=0)])
+        use = df[~df["at_bound"].astype(bool)]
+        key = "U1_t+sml" if w == "sml" else "U1_t"
+        est = default_estimator(key, "DI")
+        covered = use[f"covered_{est}"].to_numpy(bool)
+        counts[w] = (int(covered.sum()), len(covered))
+    k, n = counts["sml"]
+    assert calibrated("U1_t+sml", default_estimator("U1_t+sml", "DI"), "DI")
+    assert n >= 50, counts                 # 8 fits × 8 parameters, few at a bound
+    assert k >= binomial_floor(n, TARGET[0]), (counts, binomial_floor(n, TARGET[0]))
+    k_ls, n_ls = counts["uniform"]
+    assert k_ls / n_ls < k / n, counts

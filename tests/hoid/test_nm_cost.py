@@ -13,24 +13,32 @@ from hoid.nm.cost import Cost
 WB = 2 * np.pi / 120.0
 
 
-def _rows(rng, K, harmonic=True, zero_a=0.3):
+def _rows(rng, K, harmonic=True, zero_a=0.3, noise=False):
     h = np.sort(rng.choice(np.arange(1, 400), K, replace=False))
     a = rng.standard_normal(K) + 1j * rng.standard_normal(K)
     kind = rng.integers(0, len(KINDS), K)
     a[(kind == 0) & (rng.random(K) < zero_a)] = 0.0  # U rows without target power
+    nz = {}
+    if noise:
+        # a noise model on most U rows (a sample covariance: |c_xu|² <= s_uu·s_xx)
+        su = np.where((kind == 0) & (rng.random(K) < 0.8), rng.random(K) + 0.1, 0.0)
+        sx = rng.random(K) + 0.1
+        c = 0.9 * np.sqrt(su * sx) * np.exp(2j * np.pi * rng.random(K))
+        nz = {"s_uu": su, "s_xx": sx, "c_xu": c}
     return CostRows(kind=kind, omega=h * WB, y=rng.standard_normal(K) + 1j * rng.standard_normal(K),
                     a=a, b=rng.standard_normal(K) + 1j * rng.standard_normal(K), weight=rng.random(K),
-                    harmonic=h if harmonic else None, omega_base=WB if harmonic else 0.0)
+                    harmonic=h if harmonic else None, omega_base=WB if harmonic else 0.0, **nz)
 
 
 @pytest.mark.parametrize("eq", ["gain", "SI", "DI"])
 @pytest.mark.parametrize("display", ["preview", "pursuit", "compensatory"])
 @pytest.mark.parametrize("harmonic", [True, False])
-def test_compiled_equals_numpy_model(eq, display, harmonic):
-    rng = np.random.default_rng(zlib.crc32(f"{eq}{display}{harmonic}".encode()))  # deterministic
+@pytest.mark.parametrize("noise", [False, True])
+def test_compiled_equals_numpy_model(eq, display, harmonic, noise):
+    rng = np.random.default_rng(zlib.crc32(f"{eq}{display}{harmonic}{noise}".encode()))  # deterministic
     model = PreviewModel(eq, display)
     lo, hi = np.array(model.spec.lower), np.array(model.spec.upper)
-    rows = _rows(rng, 120, harmonic)
+    rows = _rows(rng, 120, harmonic, noise=noise)
     theta = lo + rng.random((16, lo.size)) * (hi - lo)
     ref = Cost(model, rows, "numpy")(theta)
     got = Cost(model, rows, "compiled")(theta)

@@ -55,6 +55,42 @@ def test_help_shows_the_protocol_default_and_the_interpolation_options():
     assert "--interpolation {linear,polar}" in text and "(default linear)" in text
     assert "--raw-interpolation" in text and "Prelim. Eqs. 2.1-2.4" in text
     assert "--di-limits {narrowed,full}" in text and "Paper I Sec. V-B" in text
+    assert "--u-weights {uniform,sml}" in text and "Paper II Eq. 8 as printed (default)" in text
+
+
+def test_u_weights_reach_the_u_methods_only_and_keep_old_folders_resumable():
+    s = build_study("umethods", quick=True, u_weights="sml")
+    assert all(dict(v.options).get("weights") == "sml" for v in s.variants)
+    p2 = build_study("paper2", quick=True, u_weights="sml")
+    for v in p2.variants:
+        assert ("weights" in v.options) == v.method.startswith("U"), v
+    assert p2.to_dict()["u_weights"] == "sml"
+    # the default leaves the fingerprint of folders made before the option unchanged
+    assert "u_weights" not in build_study("paper2", quick=True).to_dict()
+    with pytest.raises(ParameterError, match="u_weights='ml'"):
+        build_study("umethods", u_weights="ml")
+
+
+@pytest.mark.slow
+def test_a_study_with_sample_ml_u_methods_as_typed(tmp_path):
+    out = tmp_path / "st"
+    proc = subprocess.run([sys.executable, "-m", "hoid", "study", "umethods", "--quick", "--u-weights", "sml",
+                           "--n-targets", "3", "--methods", "U1_t,U2_td", "--out", str(out), "--quiet"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    r = pd.read_parquet(out / "results.parquet")
+    assert (r["status"] == "ok").all()
+    # noisy cells in the sample-ML form, judged by its coverage; noiseless cells (no
+    # scatter to weight by) as Eq. 8 prints them
+    noisy = r[r["noise_ratio"] > 0]
+    assert set(noisy["calibration_key"]) == {"U1_t+sml", "U2_td+sml"}
+    assert set(r[r["noise_ratio"] == 0]["calibration_key"]) == {"U1_t", "U2_td"}
+    # two target realisations are two runs: too few for a scatter, one clear line per task
+    bad = subprocess.run([sys.executable, "-m", "hoid", "study", "umethods", "--quick", "--u-weights", "sml",
+                          "--methods", "U1_t", "--out", str(tmp_path / "two"), "--quiet"],
+                         capture_output=True, text=True, timeout=600)
+    assert bad.returncode != 0
+    assert "needs the per-run coefficients of >= 3 runs; these data hold 2 run(s)" in bad.stderr
 
 
 def test_interpolation_options_reach_the_oldf_variant_and_are_checked():
