@@ -332,9 +332,18 @@ def _finish(spec, req, meta, cols, res: LoopResult, realtime: bool, spin_s: floa
             and isinstance(exc, OSError) else str(exc)  # the path is given once, as "path"
         io_error = io_error or {"path": str(req.path), "error": what}
         status = "partial"
-        reason = (f"run file {req.path} not written ({exc}); the journal "
-                  f"{rf.journal_path(req.path)} keeps what was recorded: run `python -m "
-                  f"experiment recover {req.path.parent}` when there is space")
+        jp = rf.journal_path(req.path)
+        try:  # say what the journal holds: a disk full from the first block left it none
+            kept = len(rf.read_journal(jp)[0]["k"])
+        except (OSError, rf.RunFileError):
+            kept = None
+        if kept == 0:
+            reason = (f"run file {req.path} not written ({exc}), and its journal {jp} holds no "
+                      f"samples: nothing of the {n_done} recorded steps reached the disk")
+        else:
+            held = "what was recorded" if kept is None else f"{kept} of the {n_done} recorded samples"
+            reason = (f"run file {req.path} not written ({exc}); the journal {jp} keeps {held}: "
+                      f"run `python -m experiment recover {req.path.parent}` when there is space")
     else:
         rf.journal_path(req.path).unlink(missing_ok=True)
         rf.fsync_dir(req.path.parent)

@@ -30,7 +30,7 @@ from __future__ import annotations
 import hashlib
 import json
 import zlib
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -38,7 +38,7 @@ import numpy as np
 from hoid.errors import ParameterError, check_option
 from hoid.identify.bounds import MAX_POOL_DENSITY
 from hoid.models.plants import PLANT_GAIN
-from hoid.models.remnant import DEFAULT_T_LR
+from hoid.studies.cells import Cell, protocol_cells, reference_cells
 
 __all__ = [
     "NOISE_RATIOS",
@@ -132,28 +132,6 @@ def data_kind_for(method: str) -> str:
     from hoid.identify.registry import get_method
 
     return get_method(method).data_kind
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One condition of a study: plant, reference parameters and remnant level."""
-
-    plant: str                 # "SI" or "DI"
-    plant_gain: float
-    noise_ratio: float         # sigma^2_un / sigma^2_u, in [0, 1)
-    T_lr: float                # remnant lag, s
-    params: Mapping[str, float]
-    table: str                 # reference table the parameters came from
-    preview_time: float = 2.0  # s
-
-    @property
-    def id(self) -> str:
-        return f"{self.plant}_nr{self.noise_ratio:.2f}"
-
-    def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["params"] = dict(self.params)
-        return d
 
 
 @dataclass(frozen=True)
@@ -285,21 +263,6 @@ class StudySpec:
 
 
 # ---------------------------------------------------------------------------- builders
-def _cells(table: str, plants: Sequence[str], ratios: Sequence[float],
-           plant_gain: Mapping[str, float]) -> tuple[Cell, ...]:
-    from hoid.reference import condition
-
-    cells = []
-    for p in plants:
-        cond = condition(table, p)
-        for nr in ratios:
-            if not 0.0 <= float(nr) < 1.0:
-                raise ParameterError(f"noise ratio {nr!r} must be in [0, 1)")
-            cells.append(Cell(p, float(plant_gain[p]), float(nr), DEFAULT_T_LR[p], dict(cond.params), table,
-                              float(cond.preview_time or 2.0)))
-    return tuple(cells)
-
-
 def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisations: int | None = None,
                 plants: Sequence[str] | None = None, noise_ratios: Sequence[float] | None = None,
                 methods: Sequence[str] | None = None, densities: Sequence[int] | None = None,
@@ -460,10 +423,10 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
         raise ParameterError(f"methods {labels} contain duplicates")
     setup: dict[str, Any] = {"forcing": "bentinck2020", "disturbance_scaling": "plant_input"}
     if protocol:
-        cells, setup = _protocol_cells(protocol, plants, ratios, None if di_gain is None else gains["DI"],
+        cells, setup = protocol_cells(protocol, plants, ratios, None if di_gain is None else gains["DI"],
                                        params_table=table if name == "paper1" else None)
     else:
-        cells = _cells(table, plants, ratios, gains)
+        cells = reference_cells(table, plants, ratios, gains)
     if forcing is not None:
         setup["forcing"] = str(forcing)
     if disturbance_scaling is not None:
@@ -473,44 +436,3 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
                      df_spread=df, quick=bool(quick), remnant=remnant,
                      interpolation=interpolation, normalise=bool(normalise), fold_fits=fold_fits,
                      fold_starts=int(fold_starts), u_weights=u_weights, **setup)
-
-
-def _protocol_cells(protocol: str, plants: Sequence[str], ratios: Sequence[float],
-                    di_gain: float | None, params_table: str | None = None
-                    ) -> tuple[tuple[Cell, ...], dict[str, Any]]:
-    """Cells and study set-up from an experiment protocol (see :func:`build_study`);
-    ``params_table``: take the operator parameters from this reference table instead."""
-    from hoid.protocol import load_protocol
-    from hoid.reference import condition as ref_condition
-
-    prot = load_protocol(protocol)
-    cells = []
-    forcing = scaling = None
-    for p in plants:
-        cands = [c for c in prot.conditions if c.plant.kind == p]
-        if not cands:
-            raise ParameterError(f"protocol {prot.name!r} has no condition with a {p} plant; "
-                                 f"conditions: {', '.join(prot.condition_ids)}")
-        cond = next((c for c in cands if c.disturbance), cands[0])
-        forcing = forcing or cond.forcing
-        scaling = scaling or cond.disturbance_scaling
-        gain = float(cond.plant.num[-1])
-        if p == "DI" and di_gain is not None:
-            gain = float(di_gain)
-        for nr in ratios:
-            if not 0.0 <= float(nr) < 1.0:
-                raise ParameterError(f"noise ratio {nr!r} must be in [0, 1)")
-            params, source = dict(cond.model_params), f"protocol:{prot.name}:{cond.id}"
-            if params_table:
-                params, source = dict(ref_condition(params_table, p).params), f"{source}+{params_table}"
-            cells.append(Cell(p, gain, float(nr), float(cond.T_lr), params, source, float(cond.preview_time)))
-    # forcing sets the study can load by name: shipped ones (inline sets are not)
-    from hoid.forcing import available_forcing
-
-    if forcing not in available_forcing():
-        raise ParameterError(f"protocol {prot.name!r} uses forcing set {forcing!r}, which is not a "
-                             f"shipped set; studies load shipped sets ({', '.join(available_forcing())})")
-    setup = {"forcing": forcing, "disturbance_scaling": scaling, "fs": float(prot.timing.fs),
-             "run_in": float(prot.timing.run_in), "protocol": prot.name,
-             "protocol_hash": prot.content_hash}
-    return tuple(cells), setup

@@ -1,7 +1,7 @@
 """The work of one task: simulate a realisation, identify, score (runs on Dask workers).
 
 Pure functions of picklable arguments (a :class:`~hoid.studies.spec.StudySpec` field
-subset, a :class:`~hoid.studies.spec.Cell`, a :class:`~hoid.studies.spec.Task`), so
+subset, a :class:`~hoid.studies.cells.Cell`, a :class:`~hoid.studies.spec.Task`), so
 they run unchanged on a LocalCluster or a remote scheduler.
 
 Scores of one fit (Paper II Sec. IV-B6, via :mod:`hoid.metrics`):

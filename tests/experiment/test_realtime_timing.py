@@ -131,6 +131,9 @@ def test_full_disk_stops_the_run_at_once_and_keeps_what_was_written(tmp_path, sm
         assert 100 <= out.n_samples <= 1000
         assert out.status == "partial" and str(journal) in out.reason
         assert not path.exists() and journal.exists()
+        # the reason counts what the journal holds, as recover will find it
+        kept = len(rf.read_journal(journal)[0]["k"])
+        assert f"keeps {kept} of the {out.n_samples} recorded samples" in out.reason and kept > 0
         # with space again, what was written is recovered
         subprocess.run(["mount", "-o", "remount,size=4m", str(disk)], check=True)
         got, what = rf.recover_journal(journal)
@@ -159,7 +162,9 @@ def test_full_disk_stops_a_fast_mode_run_too(tmp_path, smoke_spec):
         # fast mode journals 20 s blocks from the loop itself: the first one (2000 rows)
         # does not fit, and the run stops right there, on a fast machine as on a slow one
         assert out.status == "partial" and out.n_samples == 2000 and journal.exists()
-        assert str(journal) in out.reason
+        # nothing reached the journal, and the reason says so instead of promising a recovery
+        assert len(rf.read_journal(journal)[0]["k"]) == 0
+        assert f"its journal {journal} holds no samples" in out.reason and "recover" not in out.reason
     finally:
         subprocess.run(["umount", "-l", str(disk)], capture_output=True)
 
