@@ -25,9 +25,10 @@ deviation at θ, ``σ_k(θ)² = s_uu + |H_oe|² s_xx + 2 Re(H_oe c_xu)``.  Least
 is biased whenever X carries remnant (X is a regressor of Eq. 8, and in the closed loop
 its noise is the operator's own remnant fed back: ``E J`` gains ``s_uu |1 + H_oe H_ce|²``,
 which pulls ``H_oe`` towards ``−1/H_ce``); the normalised residuals remove that term
-from the minimum (Schoukens, Pintelon, Vandersteen & Guillaume, Automatica 33(6), 1997:
-frequency-domain identification with a non-parametric noise model from repeated
-periods).  Their energy is ``Σ W |y|²/s_uu``.
+from the minimum: the sample maximum-likelihood estimator of frequency-domain
+identification with a non-parametric noise model from repeated periods (Schoukens,
+Pintelon, Vandersteen & Guillaume, Automatica, 1997; Pintelon & Schoukens, *System
+Identification: A Frequency Domain Approach*).  Their energy is ``Σ W |y|²/s_uu``.
 
 :class:`RowCost` evaluates it with the operator model's own numpy code
 (:class:`hoid.models.operator.PreviewModel` ``H_op``/``H_oe``) for a batch of parameter
