@@ -304,7 +304,7 @@ def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
         unid = {x.split(":", 1)[1] for x in reasons if x.startswith("unidentified:")}
         verdict = str(r.get("verdict") or "")
         best = " <b title='best supported by the held-out runs'>★</b>" if bool(r.get("best_on_held_out", False)) else ""
-        cells = [f"<td class='l'>{html.escape(str(r['method']))}{best}</td>",
+        cells = [f"<td class='l'>{html.escape(str(r['method']))}{best}{_form_note(r)}</td>",
                  f"<td class='verdict'>{verdict_cell(verdict or r['status'], r.get('reasons'))}</td>"]
         for n in params:
             v, lo, hi = r.get(f"p_{n}", np.nan), r.get(f"ci_low_{n}", np.nan), r.get(f"ci_high_{n}", np.nan)
@@ -328,6 +328,20 @@ def _fit_table(sub: pd.DataFrame, true: Mapping[str, float]) -> str:
         cells += ["<td>–</td>"] * 10
         rows.append("<tr>" + "".join(cells) + "</tr>")
     return ("<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>" + "".join(rows) + "</table>")
+
+
+#: How a calibration key's suffixes read in the fits table (hoid.identify.calibrated.variant).
+_FORMS = {"sml": "sample ML", "polar": "polar interpolation", "raw": "raw coefficients"}
+
+
+def _form_note(r: Mapping[str, Any]) -> str:
+    """The form a method was fitted in when it is not the default one (the suffixes of
+    its ``calibration_key``, e.g. ``U1_t+sml``: sample-ML weighting), as a small line."""
+    key, method = r.get("calibration_key"), str(r.get("method"))
+    if not isinstance(key, str) or not key.startswith(method + "+"):
+        return ""
+    form = ", ".join(_FORMS.get(p, p) for p in key[len(method) + 1:].split("+"))
+    return f"<br><small>{html.escape(form)}</small>"
 
 
 def _uncertainty_cell(r: Mapping[str, Any]) -> str:

@@ -170,6 +170,8 @@ def test_subject_analysis_fits_the_u_methods_by_sample_ml_when_asked(tmp_path):
                               capture_output=True, text=True, timeout=600, env=env)
         assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
         fits[w] = pd.read_csv(out / "S03" / "fits.csv").iloc[0]
+        # the report's fits table names the form a method was fitted in
+        assert ("<br><small>sample ML</small>" in (out / "S03" / "report.html").read_text()) == (w == "sml")
     ls, sml = fits["uniform"], fits["sml"]
     assert ls["calibration_key"] == "U1_t" and "uncalibrated_interval" in str(ls["reasons"])
     assert sml["calibration_key"] == "U1_t+sml" and "uncalibrated_interval" not in str(sml["reasons"])
