@@ -34,6 +34,7 @@ from pathlib import Path
 from hoid.errors import ArgumentParser, in_range
 from hoid.exitcodes import EPILOG, ExitCode, epilog
 from hoid.identify.bounds import MAX_POOL_DENSITY
+from hoid.identify.rows import U_WEIGHTS
 from hoid.parallel import add_scheduler_options
 
 __all__ = ["main"]
@@ -47,7 +48,7 @@ def _add_analysis_options(p: argparse.ArgumentParser) -> None:
                    help="multi-loop FC interpolation (default: %(default)s)")
     p.add_argument("--raw-interpolation", action="store_true",
                    help="interpolate raw coefficients instead of forcing-normalised ones")
-    p.add_argument("--u-weights", default="uniform", choices=["uniform", "sml"],
+    p.add_argument("--u-weights", default="uniform", choices=list(U_WEIGHTS),
                    help="row weights of the U methods: uniform = Paper II Eq. 8 as printed, sml = each "
                         "residual divided by its run-to-run standard deviation, which removes the bias "
                         "of the remnant in X (>= 3 runs per condition; default: %(default)s)")

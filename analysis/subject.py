@@ -232,9 +232,9 @@ def analyse_condition(fd: FrequencyData, *, condition: str | None = None,
         (each residual divided by its run-to-run standard deviation,
         :mod:`hoid.identify.rows`; needs >= 3 runs in the condition).
     """
-    from hoid.identify.rows import U_METHODS
+    from hoid.identify.rows import U_METHODS, U_WEIGHTS
 
-    check_option("u_weights", u_weights, ("uniform", "sml"))
+    check_option("u_weights", u_weights, U_WEIGHTS)
     name = condition or str(fd.meta.get("condition", "condition"))
     from analysis.importing import canonical_plant
 

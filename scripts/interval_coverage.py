@@ -119,7 +119,7 @@ def main(argv=None) -> int:
     r.add_argument("--raw-interpolation", action="store_true",
                    help="OLDF on the raw coefficients (preliminary report Eqs. 2.1-2.4) instead of "
                         "the forcing-normalised ones")
-    r.add_argument("--u-weights", default="uniform", choices=["uniform", "sml"],
+    r.add_argument("--u-weights", default="uniform", choices=["uniform", "sml"],  # hoid.identify.rows.U_WEIGHTS
                    help="the U methods' row weights: Paper II Eq. 8 as printed, or each residual "
                         "divided by its run-to-run standard deviation (sample ML)")
     r.add_argument("--protocol", default="bentinck2020", help="protocol of the cells ('' = reference tables)")

@@ -155,6 +155,15 @@ class FrequencyData:
             raise DataError("this frequency data holds no per-run coefficients")
         return self.per_run[which][signal][run]
 
+    def need_runs(self, n: int, what: str) -> None:
+        """Raise :class:`~hoid.errors.DataError` naming ``what`` unless the data hold the
+        per-run coefficients of at least ``n`` runs (the resampling, the bootstrap and the
+        run-to-run noise model all start from them)."""
+        if self.per_run is None or self.n_runs < n:
+            have = " without per-run coefficients" if self.per_run is None else ""
+            raise DataError(f"{what} needs the per-run coefficients of >= {n} runs; these data hold "
+                            f"{self.n_runs} run(s){have}")
+
     @property
     def has_disturbance(self) -> bool:
         """True when the disturbance has power at ω_d."""

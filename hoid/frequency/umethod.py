@@ -84,13 +84,8 @@ def u_terms(data, sets: Sequence[str], omega_max: float | None, *,
 def _check_scatter(data) -> None:
     from hoid.errors import DataError
 
-    per = getattr(data, "per_run", None)
-    m = int(data.n_runs)
-    if per is None or m < MIN_SCATTER_RUNS:
-        raise DataError(f"the run-to-run scatter (weights='sml') needs the per-run coefficients of "
-                        f">= {MIN_SCATTER_RUNS} runs; these data hold {m} run(s)"
-                        + ("" if per is not None else " without per-run coefficients"))
-    ft = np.asarray(per["t"]["f_t"], complex)
+    data.need_runs(MIN_SCATTER_RUNS, "the run-to-run scatter (weights='sml')")
+    ft = np.asarray(data.per_run["t"]["f_t"], complex)
     spread = np.max(np.abs(ft - ft.mean(axis=0)), initial=0.0)
     if spread > 1e-9 * max(np.max(np.abs(ft), initial=0.0), 1e-300):
         raise DataError(f"the run-to-run scatter (weights='sml') needs the same target coefficients in "

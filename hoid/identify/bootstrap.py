@@ -47,8 +47,6 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from hoid.errors import DataError
-
 __all__ = ["REPLICATES", "Replicates", "remnant_power", "replicate", "bootstrap_fits", "supports"]
 
 #: Replicates of a bootstrap: 40 puts the t quantile of the interval within 3 % of the
@@ -118,11 +116,8 @@ def remnant_power(data) -> dict[str, np.ndarray]:
     Returns a mapping set -> array of ``E|U_n|²`` per frequency (the coefficients' units
     squared).  Needs per-run coefficients of at least two runs.
     """
-    per = getattr(data, "per_run", None)
-    n = int(data.n_runs)
-    if per is None or n < 2:
-        raise DataError(f"the bootstrap needs the per-run coefficients of >= 2 runs; these data hold "
-                        f"{n} run(s)" + ("" if per is not None else " without per-run coefficients"))
+    data.need_runs(2, "the bootstrap")
+    per, n = data.per_run, int(data.n_runs)
     out = {}
     for s, k in data.k.items():
         u = np.asarray(per[s]["u"], complex)

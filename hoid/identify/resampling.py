@@ -75,10 +75,7 @@ def held_out(data, i: int):
 
 
 def _need_runs(data, n: int) -> None:
-    if getattr(data, "per_run", None) is None or data.n_runs < n:
-        have = "without per-run coefficients" if getattr(data, "per_run", None) is None else ""
-        raise DataError(f"leave-one-run-out needs the per-run coefficients of >= {n} runs; these "
-                        f"data hold {data.n_runs} run(s) {have}".rstrip())
+    data.need_runs(n, "leave-one-run-out")
 
 
 @dataclass(frozen=True)

@@ -41,10 +41,13 @@ from hoid.frequency.multiloop import multiloop_fc
 from hoid.frequency.umethod import u_terms
 from hoid.identify.cost import KINDS, CostRows
 
-__all__ = ["METHODS", "MethodInfo", "U_METHODS", "build_rows"]
+__all__ = ["METHODS", "MethodInfo", "U_METHODS", "U_WEIGHTS", "build_rows"]
 
 #: The methods fitted on U (Paper II Eq. 8); ``weights="sml"`` applies to these.
 U_METHODS: tuple[str, ...] = ("U1_t", "U2_td", "U1_n", "U2_n")
+#: Row weights of the U methods as the analysis and the studies offer them: Eq. 8 as
+#: printed, or sample maximum likelihood (module docstring).
+U_WEIGHTS: tuple[str, ...] = ("uniform", "sml")
 
 _K = {k: i for i, k in enumerate(KINDS)}
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from hoid.errors import ParameterError, check_option
 from hoid.identify.bounds import MAX_POOL_DENSITY
+from hoid.identify.rows import U_METHODS, U_WEIGHTS
 from hoid.models.plants import PLANT_GAIN
 from hoid.studies.cells import Cell, protocol_cells, reference_cells
 
@@ -81,8 +82,6 @@ REMNANT_MODES: tuple[str, ...] = ("noise_ratio", "fixed_gain", "shared_gain")
 #: the experiment whose settings the studies take by default (protocols/bentinck2020.toml:
 #: forcing set, output-equivalent disturbance, timing, plant gains, remnant lag)
 DEFAULT_PROTOCOL = "bentinck2020"
-#: Row weights of the U methods: Paper II Eq. 8 as printed, or sample-maximum-likelihood.
-U_WEIGHTS: tuple[str, ...] = ("uniform", "sml")
 #: OLDF / DF-spread coefficient interpolation (:func:`hoid.frequency.multiloop.multiloop_fc`)
 INTERPOLATIONS: tuple[str, ...] = ("linear", "polar")
 #: Paper I Sec. V-B: "for DI dynamics ... the limits for K_e and tau_f are adjusted
@@ -355,7 +354,6 @@ def build_study(name: str, *, quick: bool = False, seed: int = 2020, realisation
     check_option("fold_fits", fold_fits, FOLD_FITS)
     check_option("u_weights", u_weights, U_WEIGHTS)
     from hoid.identify.resampling import FOLD_STARTS
-    from hoid.identify.rows import U_METHODS
 
     fold_starts = FOLD_STARTS if fold_starts is None else fold_starts
     if isinstance(fold_starts, bool) or int(fold_starts) != fold_starts or fold_starts < 1:
